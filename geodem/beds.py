@@ -1,0 +1,100 @@
+"""Initial lattices, settling, and the on-disk bank of settled beds.
+
+A bank holds ``bed.bank_size`` settled beds for one configuration as one ``.npz`` under
+``$GEODEM_CACHE/beds`` (default ``~/.cache/geodem/beds``). Its file name is a hash of the bead and
+wall materials, the bed, the physics settings of the simulation, the seed and
+:data:`PHYSICS_VERSION`, so a change to any of them (or to the physics code, which bumps the
+version) never restores a stale bed. Each banked bed keeps its contact lists and tangential history,
+so a restored bed is exactly the settled state, not a re-settling one.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from .config import BedConfig, SceneConfig, config_hash, lattice_shape
+
+__all__ = ["PHYSICS_VERSION", "lattice_positions", "bed_seed", "cache_dir", "BedBank"]
+
+# Bump whenever the contact law, the integrator or the bed construction changes.
+PHYSICS_VERSION = 1
+
+
+def lattice_positions(bed: BedConfig, rng: np.random.Generator) -> np.ndarray:
+    """Initial bead centres (count, 3) in m: a jittered lattice, x fastest, then y, then z.
+
+    Pitch 2r + gap, centred in the box footprint, first layer at z = r + gap; each coordinate gets
+    U[−jitter, +jitter] drawn from ``rng`` for the whole lattice, then the first ``count`` sites are
+    kept. For a full lattice this is exactly the anchors' ``make_scene.py`` recipe.
+    """
+    nx, ny, nz = lattice_shape(bed)
+    r = bed.bead_radius_m
+    pitch = 2.0 * r + bed.lattice_gap_m
+    x0 = 0.5 * (bed.container_x_m - (nx - 1) * pitch)
+    y0 = 0.5 * (bed.container_y_m - (ny - 1) * pitch)
+    z0 = r + bed.lattice_gap_m
+    k, j, i = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+    pos = np.stack([x0 + i.ravel() * pitch, y0 + j.ravel() * pitch, z0 + k.ravel() * pitch], axis=1)
+    pos += rng.uniform(-bed.lattice_jitter_m, bed.lattice_jitter_m, size=pos.shape)
+    return pos[: bed.count]
+
+
+def bed_seed(seed: int, index: int) -> np.random.Generator:
+    """The generator for bed/env ``index`` of a run seeded with ``seed`` (independent streams)."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), int(index)]))
+
+
+def cache_dir() -> Path:
+    """Folder for cached beds: ``$GEODEM_CACHE/beds`` (default ``~/.cache/geodem/beds``)."""
+    root = os.environ.get("GEODEM_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "geodem")
+    return Path(root) / "beds"
+
+
+def _bank_key(cfg: SceneConfig) -> str:
+    sim = cfg.sim
+    physics = (sim.dt_s, sim.gravity_m_s2, sim.skin_fraction, sim.max_neighbors, sim.bead_rotation)
+    return config_hash(cfg.bead, cfg.wall, replace(cfg.bed, initial="lattice"), physics, sim.seed, PHYSICS_VERSION)
+
+
+class BedBank:
+    """The settled beds of one configuration, built on first use and then read from disk.
+
+    ``beds`` maps array names to arrays with a leading bed index: x, v, w (bank, N, 3) and the
+    contact history (``nbr_count``, ``nbr``, ``shear``, ``wall_shear``, ``x_ref``).
+    """
+
+    def __init__(self, cfg: SceneConfig, progress: bool = True):
+        self.config = cfg
+        self.key = _bank_key(cfg)
+        self.path = cache_dir() / f"bed-{self.key}.npz"
+        if self.path.exists():
+            with np.load(self.path) as data:
+                self.beds = {k: data[k] for k in data.files}
+        else:
+            self.beds = self._build(progress)
+
+    def __len__(self) -> int:
+        return int(self.beds["x"].shape[0])
+
+    def bed(self, index: int) -> dict[str, np.ndarray]:
+        """Arrays of bed ``index`` (no leading bed axis)."""
+        return {k: v[index] for k, v in self.beds.items()}
+
+    def _build(self, progress: bool) -> dict[str, np.ndarray]:
+        from .scene import Scene  # a bank is made by a batched lattice scene
+
+        bed = replace(self.config.bed, initial="lattice")
+        sim = replace(self.config.sim, num_envs=bed.bank_size)
+        scene = Scene(replace(self.config, bed=bed, sim=sim))
+        scene.settle(bed.settle_time_s, progress=progress, desc=f"settling {bed.bank_size} beds")
+        beds = dict(scene._engine.state())
+        beds.update(scene._engine.history())
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_suffix(f".{os.getpid()}.tmp.npz")
+        np.savez_compressed(tmp, **beds)
+        os.replace(tmp, self.path)  # atomic: a concurrent reader never sees half a file
+        return beds

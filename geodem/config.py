@@ -1,0 +1,216 @@
+"""Configuration dataclasses (SI units) and their validation.
+
+``SceneConfig`` bundles a bead ``MaterialConfig``, a wall ``MaterialConfig``, a ``BedConfig`` and a
+``SimConfig``. Every value is checked by :func:`validate`, which raises :class:`ConfigError` naming
+the field and its allowed range; the time step is checked against the beads' Rayleigh time step.
+Defaults are PHYSICS.md's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+
+from .errors import ConfigError
+
+__all__ = [
+    "MaterialConfig",
+    "BedConfig",
+    "SimConfig",
+    "SceneConfig",
+    "rayleigh_time_step",
+    "validate",
+    "config_hash",
+    "lattice_shape",
+]
+
+
+@dataclass(frozen=True)
+class MaterialConfig:
+    """Elastic and frictional properties of one material.
+
+    For a pair of materials the effective moduli combine both (Hertz–Mindlin); restitution and
+    friction of a bead–wall contact are the wall material's.
+    """
+
+    youngs_modulus_pa: float = 5e6  # softened plastic (real ~1e9 Pa), usual DEM practice
+    poisson_ratio: float = 0.3
+    restitution: float = 0.5  # coefficient of restitution, in (0, 1]
+    sliding_friction: float = 0.5  # Coulomb coefficient
+    rolling_friction: float = 0.0  # constant directional torque model (LIGGGHTS "cdt")
+    density_kg_m3: float = 1050.0
+
+
+@dataclass(frozen=True)
+class BedConfig:
+    """The granular bed: monodisperse beads in an open-top box with its floor at z = 0.
+
+    The initial state is a lattice of pitch 2r + gap with uniform jitter, filled layer by layer
+    (x fastest, then y, then z), centred in the box footprint, first layer at z = r + gap.
+    ``lattice`` (nx, ny, nz) fixes the lattice; by default rows are as long as the box allows.
+    """
+
+    bead_radius_m: float = 0.007
+    count: int = 4000
+    container_x_m: float = 0.32
+    container_y_m: float = 0.32
+    container_height_m: float = 0.30  # extent of the neighbour grid; the box has no lid
+    lattice_gap_m: float = 0.0005
+    lattice_jitter_m: float = 0.0002
+    lattice: tuple[int, int, int] | None = None
+    floor: bool = True
+    walls: bool = True
+    initial: str = "lattice"  # what reset() restores: "lattice" (unsettled) or "settled" (from the bank)
+    bank_size: int = 8  # settled beds kept per configuration
+    settle_time_s: float = 1.0  # settling time before a bed is banked
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Integration and batching settings."""
+
+    dt_s: float = 1e-4
+    num_envs: int = 1
+    seed: int = 0
+    gravity_m_s2: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    dt_safety: float = 0.3  # dt must not exceed this fraction of the Rayleigh time step
+    skin_fraction: float = 0.15  # Verlet skin as a fraction of the bead diameter
+    max_neighbors: int = 24  # Verlet list / contact history slots per bead
+    bead_rotation: bool = True  # False locks bead spins (a sphere that cannot roll)
+    max_speed_m_s: float = 20.0  # guard: a bead faster than this stops the run
+    max_overlap_fraction: float = 0.3  # guard: overlap above this fraction of r stops the run
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Everything a :class:`geodem.Scene` is built from."""
+
+    bead: MaterialConfig = field(default_factory=MaterialConfig)
+    wall: MaterialConfig = field(default_factory=MaterialConfig)
+    bed: BedConfig = field(default_factory=BedConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+
+def rayleigh_time_step(radius_m: float, material: MaterialConfig) -> float:
+    """Rayleigh time step T_R = π R √(ρ/G) / (0.1631 ν + 0.8766), G = E / (2(1+ν)), in s."""
+    nu = material.poisson_ratio
+    shear_modulus = material.youngs_modulus_pa / (2.0 * (1.0 + nu))
+    return math.pi * radius_m * math.sqrt(material.density_kg_m3 / shear_modulus) / (0.1631 * nu + 0.8766)
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check(ok: bool, name: str, value, allowed: str) -> None:
+    if not ok:
+        raise ConfigError(f"{name} = {value!r} is out of range: allowed {allowed}")
+
+
+def _positive(name: str, v) -> None:
+    _check(_finite(v) and v > 0, name, v, "a finite number > 0")
+
+
+def _integer(name: str, v, lo: int, hi: int | None = None) -> None:
+    ok = isinstance(v, int) and not isinstance(v, bool) and v >= lo and (hi is None or v <= hi)
+    _check(ok, name, v, f"an integer in [{lo}, {hi if hi is not None else '∞'})" if hi is None else f"an integer in [{lo}, {hi}]")
+
+
+def _validate_material(prefix: str, m: MaterialConfig) -> None:
+    _positive(f"{prefix}.youngs_modulus_pa", m.youngs_modulus_pa)
+    _check(_finite(m.poisson_ratio) and 0.0 <= m.poisson_ratio < 0.5, f"{prefix}.poisson_ratio", m.poisson_ratio, "[0, 0.5)")
+    _check(_finite(m.restitution) and 0.0 < m.restitution <= 1.0, f"{prefix}.restitution", m.restitution, "(0, 1]")
+    _check(_finite(m.sliding_friction) and m.sliding_friction >= 0.0, f"{prefix}.sliding_friction", m.sliding_friction, "[0, ∞)")
+    _check(_finite(m.rolling_friction) and m.rolling_friction >= 0.0, f"{prefix}.rolling_friction", m.rolling_friction, "[0, ∞)")
+    _positive(f"{prefix}.density_kg_m3", m.density_kg_m3)
+
+
+def lattice_shape(bed: BedConfig) -> tuple[int, int, int]:
+    """(nx, ny, nz) of the initial lattice for ``bed`` (validated beforehand)."""
+    if bed.lattice is not None:
+        return tuple(int(n) for n in bed.lattice)
+    pitch = 2.0 * bed.bead_radius_m + bed.lattice_gap_m
+    nx = int((bed.container_x_m - 2.0 * (bed.bead_radius_m + bed.lattice_jitter_m)) // pitch) + 1
+    ny = int((bed.container_y_m - 2.0 * (bed.bead_radius_m + bed.lattice_jitter_m)) // pitch) + 1
+    nz = -(-bed.count // (nx * ny)) if bed.count > 0 else 0
+    return nx, ny, nz
+
+
+def _validate_bed(bed: BedConfig) -> None:
+    _positive("bed.bead_radius_m", bed.bead_radius_m)
+    _integer("bed.count", bed.count, 0, 10_000_000)
+    r = bed.bead_radius_m
+    for name in ("container_x_m", "container_y_m", "container_height_m"):
+        v = getattr(bed, name)
+        _check(_finite(v) and v > 2 * r, f"bed.{name}", v, f"> 2 × bead_radius_m = {2 * r:g} m")
+    _check(_finite(bed.lattice_gap_m) and bed.lattice_gap_m >= 0, "bed.lattice_gap_m", bed.lattice_gap_m, "[0, ∞)")
+    _check(
+        _finite(bed.lattice_jitter_m) and 0 <= bed.lattice_jitter_m <= 0.5 * bed.lattice_gap_m,
+        "bed.lattice_jitter_m", bed.lattice_jitter_m, f"[0, lattice_gap_m / 2 = {0.5 * bed.lattice_gap_m:g}] (no initial overlap)",
+    )
+    _check(bed.initial in ("lattice", "settled"), "bed.initial", bed.initial, '"lattice" or "settled"')
+    _integer("bed.bank_size", bed.bank_size, 1, 4096)
+    _positive("bed.settle_time_s", bed.settle_time_s)
+    if bed.lattice is not None:
+        ok = len(bed.lattice) == 3 and all(isinstance(n, int) and n >= 1 for n in bed.lattice)
+        _check(ok, "bed.lattice", bed.lattice, "None or three positive integers (nx, ny, nz)")
+    nx, ny, nz = lattice_shape(bed)
+    pitch = 2 * r + bed.lattice_gap_m
+    span_x = (nx - 1) * pitch + 2 * (r + bed.lattice_jitter_m)
+    span_y = (ny - 1) * pitch + 2 * (r + bed.lattice_jitter_m)
+    if bed.count > 0:
+        _check(nx >= 1 and span_x <= bed.container_x_m, "bed.container_x_m", bed.container_x_m, f">= {span_x:g} m for a lattice row of {nx} beads")
+        _check(ny >= 1 and span_y <= bed.container_y_m, "bed.container_y_m", bed.container_y_m, f">= {span_y:g} m for a lattice row of {ny} beads")
+        _check(nx * ny * nz >= bed.count, "bed.count", bed.count, f"<= {nx * ny * nz} (sites of lattice {nx}×{ny}×{nz})")
+
+
+def _validate_sim(sim: SimConfig) -> None:
+    _positive("sim.dt_s", sim.dt_s)
+    _integer("sim.num_envs", sim.num_envs, 1, 1_000_000)
+    _integer("sim.seed", sim.seed, 0, 2**63 - 1)
+    ok = len(sim.gravity_m_s2) == 3 and all(_finite(g) for g in sim.gravity_m_s2)
+    _check(ok, "sim.gravity_m_s2", sim.gravity_m_s2, "three finite numbers (m/s²)")
+    _check(_finite(sim.dt_safety) and 0 < sim.dt_safety <= 1.0, "sim.dt_safety", sim.dt_safety, "(0, 1]")
+    _check(_finite(sim.skin_fraction) and 0 < sim.skin_fraction <= 1.0, "sim.skin_fraction", sim.skin_fraction, "(0, 1] of the bead diameter")
+    _integer("sim.max_neighbors", sim.max_neighbors, 1, 128)
+    _positive("sim.max_speed_m_s", sim.max_speed_m_s)
+    _check(
+        _finite(sim.max_overlap_fraction) and 0 < sim.max_overlap_fraction <= 1.0,
+        "sim.max_overlap_fraction", sim.max_overlap_fraction, "(0, 1] of the bead radius",
+    )
+
+
+def validate(cfg: SceneConfig) -> None:
+    """Raise :class:`ConfigError` for the first value out of range (naming the field and the range)."""
+    if not isinstance(cfg, SceneConfig):
+        raise ConfigError(f"config must be a SceneConfig; got {type(cfg).__name__}")
+    _validate_material("bead", cfg.bead)
+    _validate_material("wall", cfg.wall)
+    _validate_bed(cfg.bed)
+    _validate_sim(cfg.sim)
+    t_r = rayleigh_time_step(cfg.bed.bead_radius_m, cfg.bead)
+    limit = cfg.sim.dt_safety * t_r
+    if cfg.sim.dt_s > limit:
+        raise ConfigError(
+            f"sim.dt_s = {cfg.sim.dt_s:g} s is above the stable step: allowed (0, {limit:.3g}] s "
+            f"(= sim.dt_safety {cfg.sim.dt_safety:g} × Rayleigh time step {t_r:.3g} s of the beads)"
+        )
+
+
+def config_hash(*parts) -> str:
+    """Stable hex digest of dataclasses / plain values (used to key cached beds)."""
+
+    def plain(o):
+        if dataclasses.is_dataclass(o):
+            return {k: plain(v) for k, v in dataclasses.asdict(o).items()}
+        if isinstance(o, (list, tuple)):
+            return [plain(v) for v in o]
+        if isinstance(o, dict):
+            return {str(k): plain(v) for k, v in o.items()}
+        return o
+
+    blob = json.dumps([plain(p) for p in parts], sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]

@@ -1,0 +1,88 @@
+"""Forces and integration of one bead for one substep (reads buffer ``par``, writes ``1 - par``).
+
+Each bead gathers all of its own contacts (every pair is evaluated from both sides with exactly
+antisymmetric inputs), so there is no floating-point atomic in the accumulation and the result does
+not depend on the thread count. Integration is semi-implicit (symplectic) Euler:
+v ← v + (F/m + g) dt, ω ← ω + τ/I dt, x ← x + v dt.
+"""
+
+
+import taichi as ti
+
+from ..contact import hertz_mindlin
+
+__all__ = ["advance_bead", "ERR_SPEED", "ERR_OVERLAP"]
+
+ERR_SPEED = 1
+ERR_OVERLAP = 2
+
+
+@ti.func
+def _flag_rebuild(st: ti.template(), e):
+    if ti.atomic_max(st.need_rebuild[e], 1) == 0:
+        ti.atomic_add(st.n_need[None], 1)
+
+
+@ti.func
+def advance_bead(st: ti.template(), e, i, par):
+    """Sum the contact forces on bead i of env e at buffer ``par`` and integrate it into ``1 - par``."""
+    r = st.radius
+    xi = st.x[par, e, i]
+    vi = st.v[par, e, i]
+    wi = st.w[par, e, i]
+    force = st.mass * st.gravity
+    torque = ti.Vector([0.0, 0.0, 0.0])
+    max_delta = 0.0
+    for k in range(st.nbr_count[e, i]):
+        j = st.nbr[e, i, k]
+        d = st.x[par, e, j] - xi
+        d2 = d.dot(d)
+        if d2 < st.contact2:
+            dist = ti.sqrt(d2)
+            n = d / dist
+            delta = 2.0 * r - dist
+            wj = st.w[par, e, j]
+            v_rel = vi - st.v[par, e, j] + r * (wi + wj).cross(n)
+            f, t, s = hertz_mindlin(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, st.dt, st.law_bb)
+            st.shear[e, i, k] = s
+            force += f
+            torque += t
+            max_delta = ti.max(max_delta, delta)
+        else:
+            st.shear[e, i, k] = ti.Vector([0.0, 0.0, 0.0])
+    for p in ti.static(range(len(st.planes))):
+        normal = ti.Vector(st.planes[p][0])  # inward unit normal
+        gap = xi.dot(normal) - st.planes[p][1]
+        if gap < r:
+            n = -normal
+            delta = r - gap
+            v_rel = vi + r * wi.cross(n)
+            f, t, s = hertz_mindlin(n, delta, v_rel, wi, st.wall_shear[e, i, p], r, st.dt, st.law_bw)
+            st.wall_shear[e, i, p] = s
+            force += f
+            torque += t
+            max_delta = ti.max(max_delta, delta)
+        else:
+            st.wall_shear[e, i, p] = ti.Vector([0.0, 0.0, 0.0])
+    v_new = vi + force * (st.dt / st.mass)
+    w_new = ti.Vector([0.0, 0.0, 0.0])
+    if ti.static(st.rotation):
+        w_new = wi + torque * (st.dt / st.inertia)
+    x_new = xi + v_new * st.dt
+    st.x[1 - par, e, i] = x_new
+    st.v[1 - par, e, i] = v_new
+    st.w[1 - par, e, i] = w_new
+    speed2 = v_new.dot(v_new)
+    if not (speed2 <= st.max_speed2):  # also catches NaN
+        ti.atomic_max(st.err_code[None], ERR_SPEED)
+        st.err_env[None] = e
+        st.err_bead[None] = i
+        st.err_value[None] = ti.sqrt(speed2)
+    if max_delta > st.max_overlap:
+        ti.atomic_max(st.err_code[None], ERR_OVERLAP)
+        st.err_env[None] = e
+        st.err_bead[None] = i
+        st.err_value[None] = max_delta
+    moved = x_new - st.x_ref[e, i]
+    if moved.dot(moved) > st.half_skin2:
+        _flag_rebuild(st, e)
