@@ -1,0 +1,171 @@
+"""Throughput of the geodem bead engine on the DEM anchors' reference scenes.
+
+Rebuilds settle-4000 / settle-16000 exactly as ../shared/anchors/dem/README.md defines them (lattice
+20×20×10 / 40×20×20, pitch 14.5 mm, ±0.2 mm jitter from numpy's default_rng(12345), first layer at
+z = r + 0.5 mm, open box 0.30 × 0.30 / 0.60 × 0.30 m, E = 5e6 Pa, ν = 0.3, e = 0.5, μ = 0.5, dt = 1e-4 s),
+runs 5000 settle steps, then times 5000 more, and prints particle-steps/s of the timed phase (all envs
+together) and the settled bed of env 0: top (max z + r), solid fraction in the slab 2d–5d above the
+floor, kinetic energy at the end, escaped beads (all envs).
+
+  python benchmarks/steps_per_sec.py --scene settle-4000 --threads 2 --json
+  python benchmarks/steps_per_sec.py --series                 # num_envs 1/4/16 × 4000 beads
+  python benchmarks/steps_per_sec.py --anchor liggghts        # LIGGGHTS in the same run, ratio
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+SCENES = {  # name: (Lx, Ly, lattice)
+    "settle-4000": (0.30, 0.30, (20, 20, 10)),
+    "settle-16000": (0.60, 0.30, (40, 20, 20)),
+}
+R = 0.007
+SETTLE_STEPS = 5000
+TIMED_STEPS = 5000
+ANCHORS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "anchors", "dem")
+
+
+def scene_config(name: str, num_envs: int):
+    import geodem
+
+    lx, ly, lattice = SCENES[name]
+    bed = geodem.BedConfig(bead_radius_m=R, count=int(np.prod(lattice)), container_x_m=lx, container_y_m=ly,
+                           container_height_m=0.40, lattice=lattice)
+    return geodem.SceneConfig(bed=bed, sim=geodem.SimConfig(dt_s=1e-4, num_envs=num_envs))
+
+
+def bed_figures(x: np.ndarray, lx: float, ly: float) -> dict:
+    """Top, slab solid fraction (centres 2d..5d above the floor) of one env's positions (N, 3)."""
+    z = x[:, 2].astype(np.float64)
+    lo, hi = 4 * R, 10 * R
+    phi = ((z > lo) & (z < hi)).sum() * (4.0 / 3.0 * math.pi * R**3) / (lx * ly * (hi - lo))
+    return {"bed_top_m": float(z.max() + R), "solid_fraction": float(phi)}
+
+
+def escaped(x: np.ndarray, lx: float, ly: float) -> int:
+    return int(((x[..., 0] < 0) | (x[..., 0] > lx) | (x[..., 1] < 0) | (x[..., 1] > ly) | (x[..., 2] < 0)).sum())
+
+
+def run_geodem(name: str, num_envs: int, repeats: int, progress: bool) -> dict:
+    import geodem
+    from geodem.beds import lattice_positions
+
+    cfg = scene_config(name, num_envs)
+    lx, ly, _ = SCENES[name]
+    scene = geodem.Scene(cfg)
+    start = lattice_positions(cfg.bed, np.random.default_rng(12345))
+    best = None
+    for rep in range(repeats):
+        scene.set_beads(None, start)
+        t0 = time.perf_counter()
+        scene.step(SETTLE_STEPS)
+        t1 = time.perf_counter()
+        scene.step(TIMED_STEPS)
+        t2 = time.perf_counter()
+        wall = t2 - t1
+        if progress:
+            print(f"  rep {rep + 1}/{repeats}: settle {t1 - t0:.2f} s, timed {wall:.2f} s", file=sys.stderr)
+        if best is None or wall < best:
+            best = wall
+    x = scene.bead_positions()
+    out = {
+        "scene": name,
+        "engine": "geodem",
+        "particle_steps_per_s": num_envs * cfg.bed.count * TIMED_STEPS / best,
+        "timed_wall_s": best,
+        **bed_figures(x[0], lx, ly),
+        "kinetic_energy_j": float(scene.kinetic_energy()[0]),
+        "escaped": escaped(x, lx, ly),
+        "n_particles": cfg.bed.count,
+        "num_envs": num_envs,
+        "threads": scene.threads,
+        "arch": scene.arch,
+        "driver": scene.driver,
+    }
+    return out
+
+
+def run_liggghts(name: str, ranks: int, repeats: int) -> dict:
+    """LIGGGHTS on the same scene from a writable copy of the anchors folder (best of ``repeats``)."""
+    if shutil.which("liggghts") is None or shutil.which("mpirun") is None:
+        raise SystemExit("LIGGGHTS is not installed: apt-get install -y liggghts openmpi-bin")
+    lx, ly, _ = SCENES[name]
+    work = tempfile.mkdtemp(prefix="geodem-anchor-")
+    shutil.copytree(ANCHORS, os.path.join(work, "dem"))
+    root = os.path.join(work, "dem")
+    subprocess.run([sys.executable, "make_scene.py", "scenes"], cwd=root, check=True, capture_output=True)
+    best = None
+    for rep in range(repeats):
+        tag = f"out/{name}.np{ranks}.r{rep}"
+        os.makedirs(os.path.join(root, "liggghts", "out"), exist_ok=True)
+        cmd = ["mpirun", "--allow-run-as-root", "--oversubscribe", "--bind-to", "core", "-np", str(ranks),
+               "liggghts", "-in", "in.settle", "-var", "data", f"../scenes/{name}.data", "-var", "lx", str(lx),
+               "-var", "ly", str(ly), "-var", "tag", tag, "-log", f"{tag}.log"]
+        subprocess.run(cmd, cwd=os.path.join(root, "liggghts"), check=True, capture_output=True,
+                       env={**os.environ, "OMP_NUM_THREADS": "1"})
+        text = open(os.path.join(root, "liggghts", f"{tag}.log")).read()
+        loops = re.findall(r"^Loop time of ([0-9.eE+-]+) on", text, re.M)
+        wall = float(loops[1])
+        best = wall if best is None else min(best, wall)
+    n = int(np.prod(SCENES[name][2]))
+    shutil.rmtree(work, ignore_errors=True)
+    return {"scene": name, "engine": "liggghts", "ranks": ranks, "timed_wall_s": best,
+            "particle_steps_per_s": n * TIMED_STEPS / best}
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scene", choices=sorted(SCENES), default="settle-4000")
+    ap.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
+    ap.add_argument("--arch", choices=["cpu", "cuda", "auto"], default=None, help="default: $GEODEM_ARCH or auto")
+    ap.add_argument("--num-envs", type=int, default=1)
+    ap.add_argument("--repeats", type=int, default=1, help="timed repetitions; the best is reported")
+    ap.add_argument("--series", action="store_true", help="batched series: num_envs 1, 4, 16 × settle-4000")
+    ap.add_argument("--anchor", choices=["liggghts"], default=None,
+                    help="also run LIGGGHTS (ranks = threads) in this run and print the ratio")
+    ap.add_argument("--json", action="store_true", help="print the result as one JSON line (the last line)")
+    args = ap.parse_args(argv)
+    if args.num_envs < 1 or args.repeats < 1 or (args.threads is not None and args.threads < 1):
+        ap.error("--num-envs, --repeats and --threads must be >= 1")
+
+    import geodem
+
+    info = geodem.init(arch=args.arch, threads=args.threads)
+    results = []
+    if args.series:
+        for n in (1, 4, 16):
+            results.append(run_geodem("settle-4000", n, args.repeats, not args.json))
+        base = results[0]["particle_steps_per_s"]
+        for r in results:
+            r["efficiency_vs_1_env"] = r["particle_steps_per_s"] / base
+    else:
+        results.append(run_geodem(args.scene, args.num_envs, args.repeats, not args.json))
+    if args.anchor == "liggghts":
+        lig = run_liggghts(args.scene if not args.series else "settle-4000", info.threads, max(args.repeats, 1))
+        results[0]["liggghts_particle_steps_per_s"] = lig["particle_steps_per_s"]
+        results[0]["ratio_vs_liggghts"] = results[0]["particle_steps_per_s"] / lig["particle_steps_per_s"]
+    for r in results:
+        if not args.json:
+            extra = f"  ×{r['ratio_vs_liggghts']:.2f} LIGGGHTS ({r['liggghts_particle_steps_per_s']:.3g})" if "ratio_vs_liggghts" in r else ""
+            eff = f"  eff {r['efficiency_vs_1_env']:.2f}" if "efficiency_vs_1_env" in r else ""
+            print(f"{r['scene']} envs={r['num_envs']} threads={r['threads']} {r['arch']}: "
+                  f"{r['particle_steps_per_s']:.3g} particle-steps/s{eff}{extra} | top {r['bed_top_m']:.4f} m, "
+                  f"phi {r['solid_fraction']:.3f}, KE {r['kinetic_energy_j']:.2g} J, escaped {r['escaped']}")
+    if args.json:
+        print(json.dumps(results[0] if len(results) == 1 else {**results[0], "series": results}))
+
+
+if __name__ == "__main__":
+    main()
