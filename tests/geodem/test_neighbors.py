@@ -1,0 +1,98 @@
+"""Verlet lists against a brute-force reference (every pair within the cut-off, from the same positions).
+
+One scene, two envs of 300 beads in a 0.1 m box whose neighbour grid is only 0.06 m tall, so that
+the upper beads lie above the grid and go through its border cells: env 0 is the falling lattice,
+env 1 a cloud thrown around with random velocities.
+"""
+
+import numpy as np
+import pytest
+
+import geodem
+
+COUNT = 300
+R = 0.007
+F32_MARGIN = 1e-6  # pairs this close to the cut-off may fall either way in float32
+
+
+def _brute_force_pairs(x: np.ndarray, cut: float, margin: float = 0.0):
+    """Ordered pairs (i, j), i ≠ j, with |x_i − x_j| < cut, and the pairs within ``margin`` of the cut."""
+    x = x.astype(np.float64)
+    d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=-1)
+    off = ~np.eye(len(x), dtype=bool)
+    inside = {(int(i), int(j)) for i, j in zip(*np.nonzero((d < cut) & off))}
+    ambiguous = {(int(i), int(j)) for i, j in zip(*np.nonzero((np.abs(d - cut) < margin) & off))}
+    return inside, ambiguous
+
+
+@pytest.fixture(scope="module")
+def snapshots():
+    """(list positions, pairs, positions, velocities) of both envs every 150 steps for 0.24 s."""
+    cfg = geodem.SceneConfig(
+        bed=geodem.BedConfig(count=COUNT, container_x_m=0.1, container_y_m=0.1, container_height_m=0.06),
+        sim=geodem.SimConfig(num_envs=2, seed=3),
+    )
+    scene = geodem.Scene(cfg)
+    rng = np.random.default_rng(11)
+    x1 = scene.bead_positions()[1]
+    scene.set_beads([1], x1, rng.normal(0.0, 0.4, x1.shape), rng.normal(0.0, 30.0, x1.shape))
+    out = []
+    for _ in range(16):
+        scene.step(150)
+        out.append([(scene.list_positions(e).copy(), scene.neighbor_pairs(e), scene.bead_positions()[e].copy(),
+                     scene.bead_velocities()[e].copy()) for e in range(2)])
+    return scene, out
+
+
+def test_list_cutoff_is_two_radii_plus_skin(snapshots):
+    scene, _ = snapshots
+    assert scene.list_cutoff_m == pytest.approx(2 * R + 0.15 * 2 * R)
+
+
+@pytest.mark.parametrize("env", [0, 1])
+def test_lists_equal_brute_force_reference(snapshots, env):
+    scene, out = snapshots
+    cut = scene.list_cutoff_m
+    n_rebuilds = 0
+    prev = None
+    for snap in out:
+        x_ref, pairs, _, _ = snap[env]
+        inside, ambiguous = _brute_force_pairs(x_ref, cut, F32_MARGIN)
+        assert len(inside) > 2 * COUNT  # a dense bed: several neighbours per bead
+        missing = (inside - pairs) - ambiguous
+        extra = (pairs - inside) - ambiguous
+        assert not missing, f"pairs within the cut-off not in the lists: {sorted(missing)[:5]}"
+        assert not extra, f"pairs in the lists beyond the cut-off: {sorted(extra)[:5]}"
+        assert all((j, i) in pairs for i, j in pairs - ambiguous)
+        if prev is not None and not np.array_equal(prev, x_ref):
+            n_rebuilds += 1
+        prev = x_ref
+    assert n_rebuilds >= 5  # the lists were rebuilt along the way, not checked once
+    # part of the bed lies above the grid (border cells) and the comparison covered it
+    assert (out[0][env][0][:, 2] > 0.06).sum() > 20
+
+
+@pytest.mark.parametrize("env", [0, 1])
+def test_overlapping_pairs_are_always_listed(snapshots, env):
+    """Every pair in contact now is in the lists (built from older positions, within the skin)."""
+    _, out = snapshots
+    touching_seen = 0
+    for snap in out:
+        _, pairs, x, _ = snap[env]
+        touching, ambiguous = _brute_force_pairs(x, 2 * R, F32_MARGIN)
+        touching_seen += len(touching)
+        missing = (touching - pairs) - ambiguous
+        assert not missing, f"contacts missing from the lists: {sorted(missing)[:5]}"
+    assert touching_seen > 1000
+
+
+def test_list_positions_are_within_half_skin_of_current(snapshots):
+    """The rebuild criterion: a bead that has moved more than skin/2 since its env's last build
+    triggers a rebuild before the next force evaluation, so it is at most one substep further."""
+    scene, out = snapshots
+    half_skin = 0.5 * (scene.list_cutoff_m - 2 * R)
+    for snap in out:
+        for x_ref, _, x, v in snap:
+            moved = np.linalg.norm(x.astype(np.float64) - x_ref, axis=1)
+            one_step = np.linalg.norm(v.astype(np.float64), axis=1) * scene.dt
+            assert (moved <= half_skin + one_step + 1e-7).all()
