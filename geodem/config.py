@@ -12,6 +12,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import numbers
 from dataclasses import dataclass, field
 
 from .errors import ConfigError
@@ -102,7 +103,7 @@ def rayleigh_time_step(radius_m: float, material: MaterialConfig) -> float:
 
 
 def _finite(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def _check(ok: bool, name: str, value, allowed: str) -> None:
@@ -115,7 +116,7 @@ def _positive(name: str, v) -> None:
 
 
 def _integer(name: str, v, lo: int, hi: int | None = None) -> None:
-    ok = isinstance(v, int) and not isinstance(v, bool) and v >= lo and (hi is None or v <= hi)
+    ok = isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= lo and (hi is None or v <= hi)
     _check(ok, name, v, f"an integer in [{lo}, {hi if hi is not None else '∞'})" if hi is None else f"an integer in [{lo}, {hi}]")
 
 
@@ -155,7 +156,7 @@ def _validate_bed(bed: BedConfig) -> None:
     _integer("bed.bank_size", bed.bank_size, 1, 4096)
     _positive("bed.settle_time_s", bed.settle_time_s)
     if bed.lattice is not None:
-        ok = len(bed.lattice) == 3 and all(isinstance(n, int) and n >= 1 for n in bed.lattice)
+        ok = len(bed.lattice) == 3 and all(isinstance(n, numbers.Integral) and n >= 1 for n in bed.lattice)
         _check(ok, "bed.lattice", bed.lattice, "None or three positive integers (nx, ny, nz)")
     nx, ny, nz = lattice_shape(bed)
     pitch = 2 * r + bed.lattice_gap_m

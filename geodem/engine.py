@@ -24,10 +24,12 @@ from .contact import pair_law
 from .errors import SimulationError
 from .kernels.dynamics import ERR_OVERLAP, ERR_SPEED, advance_bead
 from .kernels.grid import ERR_LIST_OVERFLOW, build_grid_env, build_list_bead
+from .kernels.guards import report_guard
 
 __all__ = ["BeadEngine"]
 
 ERR_BARRIER = 4
+_N_CODES = 5
 _SPIN_LIMIT = 2_000_000_000  # ≈ 30 s of spinning: a worker that never arrives is an error, not a hang
 
 
@@ -56,7 +58,8 @@ class BeadEngine:
         self.driver = driver
         self.workers = max(1, int(threads)) if driver == "cpu" else 1
         self.n_envs = E = sim.num_envs
-        self.n_beads = N = max(1, bed.count)  # a zero-bead scene keeps one parked, inactive slot
+        self.n_beads = bed.count  # beads per env (0 for a table without beads)
+        N = max(1, bed.count)  # allocation size: Taichi fields cannot be empty
         self.max_nbr = K = sim.max_neighbors
         r = bed.bead_radius_m
         self.radius = r
@@ -108,15 +111,16 @@ class BeadEngine:
         self.building = ti.field(ti.i32, shape=E)
         self.n_need = ti.field(ti.i32, shape=())
         self.err_code = ti.field(ti.i32, shape=())
-        self.err_env = ti.field(ti.i32, shape=())
-        self.err_bead = ti.field(ti.i32, shape=())
-        self.err_value = ti.field(ti.f32, shape=())
-        self.err_value_i = ti.field(ti.i32, shape=())
+        # per guard code: lowest env * n_beads + bead that tripped it, and the largest value seen
+        self.err_where = ti.field(ti.i32, shape=_N_CODES)
+        self.err_value = ti.field(ti.f32, shape=_N_CODES)
+        self.stop = ti.field(ti.i32, shape=())
         self.barrier_count = ti.field(ti.i32, shape=())
         self.steps_done = ti.field(ti.i32, shape=())
         self.cur = 0  # buffer holding the current state
         self.need_rebuild.fill(1)
         self.n_need[None] = E
+        self._clear_guards()
 
     # ----------------------------------------------------------------------------------------------
     # Fused CPU driver
@@ -128,7 +132,7 @@ class BeadEngine:
         while ti.atomic_add(self.barrier_count[None], 0) < target:
             spins += 1
             if spins > _SPIN_LIMIT:
-                ti.atomic_max(self.err_code[None], ERR_BARRIER)
+                report_guard(self, ERR_BARRIER, 0, 0, 0.0)
                 break
 
     @ti.kernel
@@ -176,27 +180,37 @@ class BeadEngine:
     # ----------------------------------------------------------------------------------------------
     # Phase-by-phase driver
     @ti.kernel
+    def _phase_begin(self):
+        # A serial snapshot, so that every later phase of this substep sees the same decision.
+        self.stop[None] = self.err_code[None] != 0
+        if not self.stop[None]:
+            self.steps_done[None] += 1
+
+    @ti.kernel
     def _phase_grid(self, par: ti.i32):
         for e in range(self.n_envs):
-            self.building[e] = self.need_rebuild[e]
-            self.need_rebuild[e] = 0
-            if self.building[e]:
-                build_grid_env(self, e, par)
+            if not self.stop[None]:
+                self.building[e] = self.need_rebuild[e]
+                self.need_rebuild[e] = 0
+                if self.building[e]:
+                    build_grid_env(self, e, par)
 
     @ti.kernel
     def _phase_lists(self, par: ti.i32):
         for e, i in ti.ndrange(self.n_envs, self.n_beads):
-            if self.building[e]:
+            if not self.stop[None] and self.building[e]:
                 build_list_bead(self, e, i, par)
 
     @ti.kernel
     def _phase_forces(self, par: ti.i32):
         for e, i in ti.ndrange(self.n_envs, self.n_beads):
-            advance_bead(self, e, i, par)
+            if not self.stop[None]:
+                advance_bead(self, e, i, par)
 
     # ----------------------------------------------------------------------------------------------
     def run(self, n_sub: int) -> int:
-        """Advance every env by ``n_sub`` substeps; raise SimulationError if a guard tripped."""
+        """Advance every env by up to ``n_sub`` substeps and return how many ran: a tripped guard
+        stops the run after the substep that tripped it (then call :meth:`check`)."""
         if n_sub <= 0:
             return 0
         if self.driver == "cpu":
@@ -204,44 +218,56 @@ class BeadEngine:
             self._run_fused(n_sub, self.cur)
             done = int(self.steps_done[None])
         else:
+            self.steps_done[None] = 0
             for s in range(n_sub):
                 par = (self.cur + s) % 2
+                self._phase_begin()
                 self._phase_grid(par)
                 self._phase_lists(par)
                 self._phase_forces(par)
-            self.n_need[None] = 0
-            done = n_sub
+            done = int(self.steps_done[None])
+            if int(self.err_code[None]) == 0:
+                self.n_need[None] = 0
         self.cur = (self.cur + done) % 2
-        self.check()
         return done
 
     def check(self) -> None:
-        """Raise SimulationError describing the first guard that tripped (and clear it)."""
+        """Raise SimulationError for the most severe guard that tripped (and clear the guards).
+
+        Severity order: barrier > list overflow > overlap > speed. The message names the lowest env
+        and bead that tripped it and the largest offending value, so it is the same on every run.
+        """
         code = int(self.err_code[None])
         if code == 0:
             return
-        e, i = int(self.err_env[None]), int(self.err_bead[None])
-        value, count = float(self.err_value[None]), int(self.err_value_i[None])
-        self.err_code[None] = 0
-        self.err_value_i[None] = 0
+        where = int(self.err_where[code])
+        e, i = divmod(where, max(1, self.n_beads))
+        value = float(self.err_value[code])
+        count = int(value)
+        self._clear_guards()
         if code == ERR_SPEED:
-            msg = (f"bead {i} of env {e} reached {value:.3g} m/s, above sim.max_speed_m_s = "
-                   f"{math.sqrt(self.max_speed2):g} (unstable run: lower sim.dt_s or soften the contact)")
+            msg = (f"bead {i} of env {e} went faster than sim.max_speed_m_s = {math.sqrt(self.max_speed2):g} m/s "
+                   f"(largest speed {value:.3g} m/s): unstable run, lower sim.dt_s or soften the contact")
         elif code == ERR_OVERLAP:
-            msg = (f"bead {i} of env {e} overlaps by {value:.3g} m, above sim.max_overlap_fraction × r = "
-                   f"{self.max_overlap:.3g} m (beads pushed through each other or a wall)")
+            msg = (f"bead {i} of env {e} overlaps more than sim.max_overlap_fraction × r = {self.max_overlap:.3g} m "
+                   f"(largest overlap {value:.3g} m): beads pushed through each other or a wall")
         elif code == ERR_LIST_OVERFLOW:
-            msg = (f"bead {i} of env {e} has {count} neighbours within the list cut-off, above "
-                   f"sim.max_neighbors = {self.max_nbr}; raise sim.max_neighbors to at least {count}")
+            msg = (f"bead {i} of env {e} has more neighbours within the list cut-off than sim.max_neighbors = "
+                   f"{self.max_nbr} (up to {count}); raise sim.max_neighbors to at least {count}")
         else:
             msg = "the CPU workers lost each other at a barrier (more workers than free cores?)"
         raise SimulationError(msg)
+
+    def _clear_guards(self) -> None:
+        self.err_code[None] = 0
+        self.err_where.fill(2**31 - 1)
+        self.err_value.fill(0.0)
 
     # ----------------------------------------------------------------------------------------------
     # Host access (numpy), one env at a time or all
     @ti.kernel
     def _write_env(self, e: ti.i32, par: ti.i32, x: ti.types.ndarray(), v: ti.types.ndarray(), w: ti.types.ndarray()):
-        for i in range(self.n_beads):
+        for i in range(x.shape[0]):
             for c in ti.static(range(3)):
                 self.x[par, e, i][c] = x[i, c]
                 self.v[par, e, i][c] = v[i, c]
@@ -253,7 +279,7 @@ class BeadEngine:
     @ti.kernel
     def _write_history(self, e: ti.i32, count: ti.types.ndarray(), nbr: ti.types.ndarray(),
                        shear: ti.types.ndarray(), wall_shear: ti.types.ndarray(), x_ref: ti.types.ndarray()):
-        for i in range(self.n_beads):
+        for i in range(count.shape[0]):
             self.nbr_count[e, i] = count[i]
             for k in range(self.max_nbr):
                 self.nbr[e, i, k] = nbr[i, k]
@@ -283,14 +309,15 @@ class BeadEngine:
 
     def state(self) -> dict[str, np.ndarray]:
         """Current x, v, w as (E, N, 3) float32 arrays."""
-        return {name: getattr(self, name).to_numpy()[self.cur] for name in ("x", "v", "w")}
+        return {name: getattr(self, name).to_numpy()[self.cur, :, : self.n_beads] for name in ("x", "v", "w")}
 
     def history(self) -> dict[str, np.ndarray]:
         """Contact lists and tangential history of every env (restorable with ``set_env``)."""
+        n = self.n_beads
         return {
-            "nbr_count": self.nbr_count.to_numpy(),
-            "nbr": self.nbr.to_numpy(),
-            "shear": self.shear.to_numpy(),
-            "wall_shear": self.wall_shear.to_numpy(),
-            "x_ref": self.x_ref.to_numpy(),
+            "nbr_count": self.nbr_count.to_numpy()[:, :n],
+            "nbr": self.nbr.to_numpy()[:, :n],
+            "shear": self.shear.to_numpy()[:, :n],
+            "wall_shear": self.wall_shear.to_numpy()[:, :n],
+            "x_ref": self.x_ref.to_numpy()[:, :n],
         }

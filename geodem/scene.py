@@ -78,7 +78,8 @@ class Scene:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise ConfigError(f"n = {n!r} is out of range: allowed an integer >= 0 (substeps)")
         done = self._engine.run(int(n))
-        self.substeps += done
+        self.substeps += done  # what ran, also when a guard stopped the run early
+        self._engine.check()
 
     def _env_ids(self, env_ids) -> np.ndarray:
         if env_ids is None:
@@ -149,15 +150,15 @@ class Scene:
     # ----------------------------------------------------------------------------------------------
     def bead_positions(self) -> np.ndarray:
         """Bead centres, (num_envs, N, 3) float32, m."""
-        return self._engine.x.to_numpy()[self._engine.cur]
+        return self._engine.state()["x"]
 
     def bead_velocities(self) -> np.ndarray:
         """Bead velocities, (num_envs, N, 3) float32, m/s."""
-        return self._engine.v.to_numpy()[self._engine.cur]
+        return self._engine.state()["v"]
 
     def bead_angular_velocities(self) -> np.ndarray:
         """Bead angular velocities, (num_envs, N, 3) float32, rad/s."""
-        return self._engine.w.to_numpy()[self._engine.cur]
+        return self._engine.state()["w"]
 
     def bead_positions_torch(self):
         """Bead centres as a torch tensor (num_envs, N, 3), m (a copy)."""
@@ -180,13 +181,13 @@ class Scene:
 
     def neighbor_pairs(self, env: int = 0) -> set[tuple[int, int]]:
         """The (i, j) pairs in env's Verlet lists (i's list holds j), as built at the last rebuild."""
-        count = self._engine.nbr_count.to_numpy()[env]
-        nbr = self._engine.nbr.to_numpy()[env]
+        hist = self._engine.history()
+        count, nbr = hist["nbr_count"][env], hist["nbr"][env]
         return {(i, int(nbr[i, k])) for i in range(self.num_beads) for k in range(count[i])}
 
     def list_positions(self, env: int = 0) -> np.ndarray:
         """Positions at env's last list build, (N, 3) m (what :meth:`neighbor_pairs` was built from)."""
-        return self._engine.x_ref.to_numpy()[env]
+        return self._engine.history()["x_ref"][env]
 
     @property
     def list_cutoff_m(self) -> float:

@@ -9,6 +9,8 @@ v ← v + (F/m + g) dt, ω ← ω + τ/I dt, x ← x + v dt.
 
 import taichi as ti
 
+from .guards import report_guard
+
 from ..contact import hertz_mindlin
 
 __all__ = ["advance_bead", "ERR_SPEED", "ERR_OVERLAP"]
@@ -74,15 +76,9 @@ def advance_bead(st: ti.template(), e, i, par):
     st.w[1 - par, e, i] = w_new
     speed2 = v_new.dot(v_new)
     if not (speed2 <= st.max_speed2):  # also catches NaN
-        ti.atomic_max(st.err_code[None], ERR_SPEED)
-        st.err_env[None] = e
-        st.err_bead[None] = i
-        st.err_value[None] = ti.sqrt(speed2)
+        report_guard(st, ERR_SPEED, e, i, ti.sqrt(speed2))
     if max_delta > st.max_overlap:
-        ti.atomic_max(st.err_code[None], ERR_OVERLAP)
-        st.err_env[None] = e
-        st.err_bead[None] = i
-        st.err_value[None] = max_delta
+        report_guard(st, ERR_OVERLAP, e, i, max_delta)
     moved = x_new - st.x_ref[e, i]
     if moved.dot(moved) > st.half_skin2:
         _flag_rebuild(st, e)

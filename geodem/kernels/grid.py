@@ -9,6 +9,8 @@ skin / 2 since the last build. Tangential history follows its partner through a 
 
 import taichi as ti
 
+from .guards import report_guard
+
 __all__ = ["cell_coords", "build_grid_env", "build_list_bead", "ERR_LIST_OVERFLOW"]
 
 ERR_LIST_OVERFLOW = 3
@@ -70,10 +72,7 @@ def build_list_bead(st: ti.template(), e, i, par):
                             st.nbr[e, i, cnt] = j
                         cnt += 1
     if cnt > st.max_nbr:
-        ti.atomic_max(st.err_code[None], ERR_LIST_OVERFLOW)
-        ti.atomic_max(st.err_value_i[None], cnt)
-        st.err_env[None] = e
-        st.err_bead[None] = i
+        report_guard(st, ERR_LIST_OVERFLOW, e, i, ti.cast(cnt, ti.f32))
         cnt = st.max_nbr
     st.nbr_count[e, i] = cnt
     for k in range(cnt):

@@ -182,7 +182,7 @@ def test_spread_beads_run_fine(guarded):
 
 def test_neighbor_list_overflow(guarded):
     guarded.reset()  # the 3 × 3 × 3 lattice: up to 6 neighbours within the cut-off, capacity 2
-    with pytest.raises(SimulationError, match=r"sim\.max_neighbors = 2; raise sim\.max_neighbors to at least [3-6]"):
+    with pytest.raises(SimulationError, match=r"sim\.max_neighbors = 2 \(up to [3-6]\); raise sim\.max_neighbors to at least [3-6]"):
         guarded.step(1)
 
 
@@ -191,7 +191,7 @@ def test_deep_overlap_between_beads(guarded):
     x[1] = x[0] + [2 * 0.007 - 0.5 * 0.007, 0.0, 0.0]  # overlap 0.5 r > 0.3 r
     guarded.set_beads([0], _spread())
     guarded.set_beads([1], x)
-    with pytest.raises(SimulationError, match=r"bead [01] of env 1 overlaps .*sim\.max_overlap_fraction"):
+    with pytest.raises(SimulationError, match=r"bead 0 of env 1 overlaps .*sim\.max_overlap_fraction.*largest overlap 0\.0035"):
         guarded.step(10)
 
 
@@ -199,7 +199,7 @@ def test_deep_overlap_with_the_floor(guarded):
     x = _spread()
     x[5, 2] = 0.5 * 0.007  # half the radius below the floor
     guarded.set_beads(None, x)
-    with pytest.raises(SimulationError, match=r"bead 5 of env [01] overlaps .*sim\.max_overlap_fraction"):
+    with pytest.raises(SimulationError, match=r"bead 5 of env 0 overlaps .*sim\.max_overlap_fraction"):
         guarded.step(1)
 
 
@@ -208,7 +208,7 @@ def test_speed_guard(guarded):
     v[3] = [0.0, 25.0, 0.0]  # above sim.max_speed_m_s = 20
     guarded.set_beads([0], _spread())
     guarded.set_beads([1], _spread(), v)
-    with pytest.raises(SimulationError, match=r"bead 3 of env 1 reached 25 m/s, above sim\.max_speed_m_s"):
+    with pytest.raises(SimulationError, match=r"bead 3 of env 1 went faster than sim\.max_speed_m_s = 20 m/s \(largest speed 25 m/s\)"):
         guarded.step(5)
 
 
@@ -250,10 +250,6 @@ def test_other_bad_inputs(guarded):
             guarded.step(n)
 
 
-@pytest.mark.xfail(strict=True, raises=SimulationError,
-                   reason="engine bug: bed.count = 0 validates, but the 'parked' slot of a zero-bead scene is "
-                          "written from an empty array, sits at the origin in the floor and walls and trips the "
-                          "overlap guard on the first step (and is reported as one bead)")
 def test_zero_bead_scene_steps():
     scene = geodem.Scene(_with("bed", count=0))
     scene.step(10)
@@ -261,10 +257,6 @@ def test_zero_bead_scene_steps():
     assert scene.kinetic_energy().tolist() == [0.0]
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="engine bug: after a guard trips the 'phases' driver keeps integrating the remaining "
-                          "substeps of step(n) (the fused driver stops after the substep that tripped), so the "
-                          "drivers leave different states and may report different guards")
 def test_both_drivers_stop_at_the_same_substep_after_a_guard(guarded):
     phases = geodem.Scene(guarded.config, driver="phases")
     v = np.zeros((27, 3))
@@ -278,3 +270,13 @@ def test_both_drivers_stop_at_the_same_substep_after_a_guard(guarded):
         messages.append(str(err.value))
     assert messages[0] == messages[1]
     np.testing.assert_array_equal(states[0], states[1])
+    # the substep that tripped the guard ran, and is counted
+    assert guarded.substeps.tolist() == phases.substeps.tolist() == [1] * guarded.num_envs
+
+
+def test_numpy_scalars_are_accepted():
+    from geodem.config import validate
+
+    cfg = SceneConfig(bed=BedConfig(count=np.int64(300), bead_radius_m=np.float32(0.007)),
+                      sim=SimConfig(num_envs=np.int32(2), dt_s=np.float64(1e-4)))
+    validate(cfg)

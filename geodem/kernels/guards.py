@@ -1,0 +1,17 @@
+"""Guards: a kernel that finds a run going wrong records a code and where it happened.
+
+What is recorded does not depend on thread timing: per code, the lowest (env, bead) that tripped it
+and the largest value seen (both order-independent atomics).
+"""
+
+import taichi as ti
+
+__all__ = ["report_guard"]
+
+
+@ti.func
+def report_guard(st: ti.template(), code: ti.template(), e, i, value):
+    """Raise guard ``code`` (severity = code) for bead i of env e with the offending ``value``."""
+    ti.atomic_min(st.err_where[code], e * st.n_beads + i)
+    ti.atomic_max(st.err_value[code], value)
+    ti.atomic_max(st.err_code[None], code)
