@@ -20,6 +20,10 @@ from .errors import ConfigError
 __all__ = [
     "MaterialConfig",
     "BedConfig",
+    "PairConfig",
+    "PairsConfig",
+    "ObjectConfig",
+    "GripperConfig",
     "SimConfig",
     "SceneConfig",
     "rayleigh_time_step",
@@ -86,6 +90,55 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class PairConfig:
+    """Restitution and friction of one contact pair (the elastic moduli come from both materials)."""
+
+    restitution: float = 0.5
+    sliding_friction: float = 0.3
+    rolling_friction: float = 0.0
+
+
+@dataclass(frozen=True)
+class PairsConfig:
+    """Contact pairs beyond bead–bead (the bead material) and bead–wall (the wall material)."""
+
+    bead_object: PairConfig = field(default_factory=lambda: PairConfig(0.5, 0.3, 0.0))
+    bead_finger: PairConfig = field(default_factory=lambda: PairConfig(0.5, 0.3, 0.0))
+    object_wall: PairConfig = field(default_factory=lambda: PairConfig(0.3, 0.4, 0.0))
+    object_finger: PairConfig = field(default_factory=lambda: PairConfig(0.3, 0.8, 0.0))  # rubber-like skin
+
+
+@dataclass(frozen=True)
+class ObjectConfig:
+    """The rigid object of each env: one of ``shapes`` (names from :mod:`geodem.shapes`), chosen per
+    env when it is placed, as a clump of spheres of radius ``sphere_radius_m`` about ``spacing_m``
+    apart. An empty ``shapes`` means no object."""
+
+    shapes: tuple[str, ...] = ()
+    sphere_radius_m: float = 0.004
+    spacing_m: float = 0.004
+    material: MaterialConfig = field(default_factory=MaterialConfig)  # E and ν of the object's surface
+    max_neighbors: int = 16  # bead list slots per clump sphere
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """The kinematic parallel gripper with two capsule fingers (PHYSICS.md defaults)."""
+
+    enabled: bool = False
+    finger_radius_m: float = 0.014
+    finger_length_m: float = 0.12  # below the palm, tip included
+    max_opening_m: float = 0.143  # finger-centre distance, fully open
+    travel_speed_m_s: float = 0.10
+    rotation_speed_rad_s: float = 1.5
+    closing_speed_m_s: float = 0.05  # per finger
+    force_limit_n: float = 20.0
+    lift_height_m: float = 0.15
+    lift_speed_m_s: float = 0.10
+    material: MaterialConfig = field(default_factory=MaterialConfig)  # E and ν of the finger skin
+
+
+@dataclass(frozen=True)
 class SceneConfig:
     """Everything a :class:`geodem.Scene` is built from."""
 
@@ -93,6 +146,9 @@ class SceneConfig:
     wall: MaterialConfig = field(default_factory=MaterialConfig)
     bed: BedConfig = field(default_factory=BedConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    objects: ObjectConfig = field(default_factory=ObjectConfig)
+    gripper: GripperConfig = field(default_factory=GripperConfig)
+    pairs: PairsConfig = field(default_factory=PairsConfig)
 
 
 def rayleigh_time_step(radius_m: float, material: MaterialConfig) -> float:
@@ -184,6 +240,33 @@ def _validate_sim(sim: SimConfig) -> None:
     )
 
 
+def _validate_parts(cfg: SceneConfig) -> None:
+    for name in ("bead_object", "bead_finger", "object_wall", "object_finger"):
+        pc = getattr(cfg.pairs, name)
+        _check(_finite(pc.restitution) and 0.0 < pc.restitution <= 1.0, f"pairs.{name}.restitution", pc.restitution, "(0, 1]")
+        _check(_finite(pc.sliding_friction) and pc.sliding_friction >= 0, f"pairs.{name}.sliding_friction", pc.sliding_friction, "[0, ∞)")
+        _check(_finite(pc.rolling_friction) and pc.rolling_friction >= 0, f"pairs.{name}.rolling_friction", pc.rolling_friction, "[0, ∞)")
+    ob = cfg.objects
+    if ob.shapes:
+        from . import shapes as _shapes
+
+        for name in ob.shapes:
+            _check(name in _shapes.ALL_OBJECTS, "objects.shapes", name, f"names from {', '.join(_shapes.ALL_OBJECTS)}")
+    _positive("objects.sphere_radius_m", ob.sphere_radius_m)
+    _positive("objects.spacing_m", ob.spacing_m)
+    _check(ob.spacing_m <= 2.0 * ob.sphere_radius_m, "objects.spacing_m", ob.spacing_m,
+           f"(0, 2 × sphere_radius_m = {2 * ob.sphere_radius_m:g}] so that the clump has no holes")
+    _integer("objects.max_neighbors", ob.max_neighbors, 1, 128)
+    _validate_material("objects.material", ob.material)
+    g = cfg.gripper
+    for name in ("finger_radius_m", "finger_length_m", "max_opening_m", "travel_speed_m_s", "rotation_speed_rad_s",
+                 "closing_speed_m_s", "force_limit_n", "lift_height_m", "lift_speed_m_s"):
+        _positive(f"gripper.{name}", getattr(g, name))
+    _check(g.finger_length_m > 2 * g.finger_radius_m, "gripper.finger_length_m", g.finger_length_m, f"> 2 × finger_radius_m = {2 * g.finger_radius_m:g}")
+    _check(g.max_opening_m > 2 * g.finger_radius_m, "gripper.max_opening_m", g.max_opening_m, f"> 2 × finger_radius_m = {2 * g.finger_radius_m:g}")
+    _validate_material("gripper.material", g.material)
+
+
 def validate(cfg: SceneConfig) -> None:
     """Raise :class:`ConfigError` for the first value out of range (naming the field and the range)."""
     if not isinstance(cfg, SceneConfig):
@@ -192,6 +275,7 @@ def validate(cfg: SceneConfig) -> None:
     _validate_material("wall", cfg.wall)
     _validate_bed(cfg.bed)
     _validate_sim(cfg.sim)
+    _validate_parts(cfg)
     t_r = rayleigh_time_step(cfg.bed.bead_radius_m, cfg.bead)
     limit = cfg.sim.dt_safety * t_r
     if cfg.sim.dt_s > limit:

@@ -19,12 +19,14 @@ import math
 import numpy as np
 import taichi as ti
 
-from .config import SceneConfig
+from .config import MaterialConfig, SceneConfig
 from .contact import pair_law
 from .errors import SimulationError
-from .kernels.dynamics import ERR_OVERLAP, ERR_SPEED, advance_bead
-from .kernels.grid import ERR_LIST_OVERFLOW, build_grid_env, build_list_bead
+from .kernels.dynamics import ERR_OVERLAP, ERR_SPEED, advance_bead, advance_clump
+from .kernels.grid import ERR_LIST_OVERFLOW, build_grid_env, build_list_bead, build_list_clump
+from .kernels.gripper import read_tactile, update_gripper
 from .kernels.guards import report_guard
+from .kernels.rigid import integrate_object, quat_rotate, quat_rotate_inv
 
 __all__ = ["BeadEngine"]
 
@@ -49,11 +51,16 @@ def _planes(cfg: SceneConfig) -> list[tuple[tuple[float, float, float], float]]:
     return planes
 
 
+def _coefficients(pc) -> MaterialConfig:
+    """A PairConfig's restitution and friction in the form pair_law takes."""
+    return MaterialConfig(restitution=pc.restitution, sliding_friction=pc.sliding_friction, rolling_friction=pc.rolling_friction)
+
+
 @ti.data_oriented
 class BeadEngine:
     """Fields and kernels for ``num_envs`` beds of ``count`` beads (f32, SI units)."""
 
-    def __init__(self, cfg: SceneConfig, threads: int, driver: str):
+    def __init__(self, cfg: SceneConfig, threads: int, driver: str, max_clump: int = 0, ref_object_mass: float = 0.1):
         bed, sim, mat = cfg.bed, cfg.sim, cfg.bead
         self.driver = driver
         self.workers = max(1, int(threads)) if driver == "cpu" else 1
@@ -78,6 +85,37 @@ class BeadEngine:
         self.list_cut2 = cut * cut
         self.law_bb = pair_law(mat, mat, r_star=0.5 * r, m_star=0.5 * self.mass)
         self.law_bw = pair_law(mat, cfg.wall, r_star=r, m_star=self.mass)
+        # Object clumps (one object slot per env) and the gripper's two fingers
+        self.has_object = max_clump > 0
+        self.has_gripper = bool(cfg.gripper.enabled)
+        self.max_clump = S = max(1, max_clump)
+        self.n_clump_items = max_clump  # per-env work items beside the beads
+        self.max_nbr_clump = Kc = cfg.objects.max_neighbors
+        rc = cfg.objects.sphere_radius_m
+        self.clump_radius = rc
+        self.max_overlap_fraction = sim.max_overlap_fraction
+        self.contact2_bc = (r + rc) ** 2
+        self.list_cut2_bc = (r + rc + skin) ** 2
+        self.half_skin2_clump = (0.45 * skin) ** 2
+        g = cfg.gripper
+        self.finger_radius = g.finger_radius_m
+        self.finger_length = g.finger_length_m
+        self.min_opening = 2.0 * g.finger_radius_m
+        self.force_limit = g.force_limit_n
+        rf = g.finger_radius_m
+        pr = cfg.pairs
+        # Objects are far heavier than beads (m* = m_bead); fingers are kinematic (m* = m_bead).
+        self.law_bo = pair_law(mat, cfg.objects.material, r_star=r * rc / (r + rc), m_star=self.mass,
+                               coefficients=_coefficients(pr.bead_object))
+        self.law_bf = pair_law(mat, g.material, r_star=r * rf / (r + rf), m_star=self.mass,
+                               coefficients=_coefficients(pr.bead_finger))
+        # The damping of an object's own contacts uses one reference mass (the lightest object the
+        # scene may hold), so that one compiled law serves every object; heavier ones are slightly
+        # under-damped (restitution a little above the set value).
+        self.law_ow = pair_law(cfg.objects.material, cfg.wall, r_star=rc, m_star=ref_object_mass,
+                               coefficients=_coefficients(pr.object_wall))
+        self.law_of = pair_law(cfg.objects.material, g.material, r_star=rc * rf / (rc + rf), m_star=ref_object_mass,
+                               coefficients=_coefficients(pr.object_finger))
         self.planes = _planes(cfg)
         n_planes = max(1, len(self.planes))
         # Grid over the box footprint and its height; cells are at least one list cut-off wide.
@@ -87,6 +125,7 @@ class BeadEngine:
         self.inv_cell = ti.Vector([self.ncell_x / bed.container_x_m, self.ncell_y / bed.container_y_m,
                                    self.ncell_z / bed.container_height_m])
         self.n_cells = self.ncell_x * self.ncell_y * self.ncell_z
+        n_items = N + (S if self.has_object else 0)
 
         vec = ti.types.vector(3, ti.f32)
         # Dynamic state, [buffer, env, bead]
@@ -102,10 +141,14 @@ class BeadEngine:
         self.wall_shear = ti.field(vec, shape=(E, N, n_planes))  # tangential history with each plane, m
         self.x_ref = ti.field(vec, shape=(E, N))  # position at the last list build, m
         # Cell grid, per env
-        self.bead_cell = ti.field(ti.i32, shape=(E, N))
+        self.item_cell = ti.field(ti.i32, shape=(E, n_items))
         self.cell_start = ti.field(ti.i32, shape=(E, self.n_cells + 1))
         self.cell_fill = ti.field(ti.i32, shape=(E, self.n_cells))
-        self.cell_beads = ti.field(ti.i32, shape=(E, N))
+        self.cell_items = ti.field(ti.i32, shape=(E, n_items))
+        if self.has_object:
+            self._alloc_object(E, S, Kc, n_planes)
+        if self.has_gripper:
+            self._alloc_gripper(E, N, S)
         # Rebuild flags, guards and the barrier
         self.need_rebuild = ti.field(ti.i32, shape=E)
         self.building = ti.field(ti.i32, shape=E)
@@ -121,6 +164,54 @@ class BeadEngine:
         self.need_rebuild.fill(1)
         self.n_need[None] = E
         self._clear_guards()
+
+    def _alloc_object(self, E: int, S: int, Kc: int, n_planes: int) -> None:
+        vec = ti.types.vector(3, ti.f32)
+        # Rigid state, [buffer, env]; L is the angular momentum (world), w = R I⁻¹ Rᵀ L
+        self.obj_x = ti.field(vec, shape=(2, E))  # centre of mass, m
+        self.obj_q = ti.field(ti.types.vector(4, ti.f32), shape=(2, E))  # orientation (w, x, y, z)
+        self.obj_v = ti.field(vec, shape=(2, E))  # m/s
+        self.obj_L = ti.field(vec, shape=(2, E))  # kg m²/s
+        self.obj_w = ti.field(vec, shape=(2, E))  # rad/s
+        self.obj_mass = ti.field(ti.f32, shape=E)  # kg
+        self.obj_inertia = ti.field(vec, shape=E)  # principal moments, kg m²
+        self.obj_free = ti.field(ti.i32, shape=E)  # 0 holds the object where it is
+        self.clump_count = ti.field(ti.i32, shape=E)
+        self.clump_local = ti.field(vec, shape=(E, S))  # sphere centres in the body frame, m
+        # Clump-sphere lists of beads and contact history, [env, sphere, slot]
+        self.cl_nbr_count = ti.field(ti.i32, shape=(E, S))
+        self.cl_nbr = ti.field(ti.i32, shape=(E, S, Kc))
+        self.cl_shear = ti.field(vec, shape=(E, S, Kc))
+        self.cl_old_nbr = ti.field(ti.i32, shape=(E, S, Kc))
+        self.cl_old_shear = ti.field(vec, shape=(E, S, Kc))
+        self.cl_plane_shear = ti.field(vec, shape=(E, S, n_planes))
+        self.cl_finger_shear = ti.field(vec, shape=(E, S, 2))
+        self.cl_x_ref = ti.field(vec, shape=(E, S))
+        self.cl_force = ti.field(vec, shape=(E, S))  # N, on the sphere
+        self.cl_torque = ti.field(vec, shape=(E, S))  # N m, about the object's centre of mass
+        self.cl_finger_force = ti.field(vec, shape=(E, S, 2))  # N, exerted on each finger
+        self.cl_finger_point = ti.field(vec, shape=(E, S, 2))  # contact point on the finger, m
+
+    def _alloc_gripper(self, E: int, N: int, S: int) -> None:
+        vec = ti.types.vector(3, ti.f32)
+        self.gr_pos = ti.field(vec, shape=E)  # (x, y, z_tip), m
+        self.gr_yaw = ti.field(ti.f32, shape=E)  # rad
+        self.gr_open = ti.field(ti.f32, shape=E)  # finger-centre distance, m
+        self.gr_vel = ti.field(vec, shape=E)  # m/s
+        self.gr_yaw_rate = ti.field(ti.f32, shape=E)  # rad/s
+        self.gr_open_rate = ti.field(ti.f32, shape=E)  # m/s
+        self.gr_steps_left = ti.field(ti.i32, shape=E)  # substeps left of the current move
+        self.gr_closing = ti.field(ti.i32, shape=E)
+        self.gr_object_force = ti.field(vec, shape=(E, 2))  # force of the object on each finger, N
+        self.bead_finger_shear = ti.field(vec, shape=(E, N, 2))
+        self.bf_force = ti.field(vec, shape=(E, N, 2))  # force of each bead on each finger, N
+        self.bf_point = ti.field(vec, shape=(E, N, 2))  # its contact point on the finger, m
+        self.tac_net = ti.field(vec, shape=(E, 2))  # tactile readout, finger frame
+        self.tac_force = ti.field(vec, shape=(E, 2))
+        self.tac_point = ti.field(vec, shape=(E, 2))
+        self.tac_count = ti.field(ti.i32, shape=(E, 2))
+        if not self.has_object:  # the finger kernels read these; keep them defined
+            self.gr_object_force.fill(0)
 
     # ----------------------------------------------------------------------------------------------
     # Fused CPU driver
@@ -139,7 +230,8 @@ class BeadEngine:
     def _run_fused(self, n_sub: ti.i32, cur: ti.i32):
         ti.loop_config(block_dim=1)
         for w in range(self.workers):
-            total = self.n_envs * self.n_beads
+            per_env = self.n_beads + self.n_clump_items
+            total = self.n_envs * per_env
             lo = w * total // self.workers
             hi = (w + 1) * total // self.workers
             k = 0
@@ -164,18 +256,47 @@ class BeadEngine:
                     k += 1
                     self._barrier(k)
                     for flat in range(lo, hi):
-                        e = flat // self.n_beads
+                        e = flat // per_env
                         if self.building[e]:
-                            build_list_bead(self, e, flat % self.n_beads, par)
+                            self._list_item(e, flat % per_env, par)
                     k += 1
                     self._barrier(k)
                 for flat in range(lo, hi):
-                    advance_bead(self, flat // self.n_beads, flat % self.n_beads, par)
+                    self._advance_item(flat // per_env, flat % per_env, par)
                 k += 1
                 self._barrier(k)
+                if ti.static(self.has_object or self.has_gripper):
+                    for e in range(self.n_envs):
+                        if e % self.workers == w:
+                            self._advance_body(e, par)
+                    k += 1
+                    self._barrier(k)
                 done += 1
             if w == 0:
                 self.steps_done[None] = done
+
+    @ti.func
+    def _list_item(self, e, j, par):
+        if j < self.n_beads:
+            build_list_bead(self, e, j, par)
+        else:
+            if ti.static(self.has_object):
+                build_list_clump(self, e, j - self.n_beads, par)
+
+    @ti.func
+    def _advance_item(self, e, j, par):
+        if j < self.n_beads:
+            advance_bead(self, e, j, par)
+        else:
+            if ti.static(self.has_object):
+                advance_clump(self, e, j - self.n_beads, par)
+
+    @ti.func
+    def _advance_body(self, e, par):
+        if ti.static(self.has_object):
+            integrate_object(self, e, par)
+        if ti.static(self.has_gripper):
+            update_gripper(self, e)
 
     # ----------------------------------------------------------------------------------------------
     # Phase-by-phase driver
@@ -197,15 +318,27 @@ class BeadEngine:
 
     @ti.kernel
     def _phase_lists(self, par: ti.i32):
-        for e, i in ti.ndrange(self.n_envs, self.n_beads):
+        for e, j in ti.ndrange(self.n_envs, self.n_beads + self.n_clump_items):
             if not self.stop[None] and self.building[e]:
-                build_list_bead(self, e, i, par)
+                self._list_item(e, j, par)
 
     @ti.kernel
     def _phase_forces(self, par: ti.i32):
-        for e, i in ti.ndrange(self.n_envs, self.n_beads):
+        for e, j in ti.ndrange(self.n_envs, self.n_beads + self.n_clump_items):
             if not self.stop[None]:
-                advance_bead(self, e, i, par)
+                self._advance_item(e, j, par)
+
+    @ti.kernel
+    def _phase_bodies(self, par: ti.i32):
+        for e in range(self.n_envs):
+            if not self.stop[None]:
+                self._advance_body(e, par)
+
+    @ti.kernel
+    def _tactile(self):
+        for e in range(self.n_envs):
+            read_tactile(self, e, 0)
+            read_tactile(self, e, 1)
 
     # ----------------------------------------------------------------------------------------------
     def run(self, n_sub: int) -> int:
@@ -225,10 +358,14 @@ class BeadEngine:
                 self._phase_grid(par)
                 self._phase_lists(par)
                 self._phase_forces(par)
+                if self.has_object or self.has_gripper:
+                    self._phase_bodies(par)
             done = int(self.steps_done[None])
             if int(self.err_code[None]) == 0:
                 self.n_need[None] = 0
         self.cur = (self.cur + done) % 2
+        if self.has_gripper:
+            self._tactile()
         return done
 
     def check(self) -> None:
@@ -241,18 +378,19 @@ class BeadEngine:
         if code == 0:
             return
         where = int(self.err_where[code])
-        e, i = divmod(where, max(1, self.n_beads))
+        e, i = divmod(where, max(1, self.n_beads + self.n_clump_items))
         value = float(self.err_value[code])
+        what = f"bead {i}" if i < self.n_beads else f"clump sphere {i - self.n_beads} of the object"
         count = int(value)
         self._clear_guards()
         if code == ERR_SPEED:
-            msg = (f"bead {i} of env {e} went faster than sim.max_speed_m_s = {math.sqrt(self.max_speed2):g} m/s "
+            msg = (f"{what} of env {e} went faster than sim.max_speed_m_s = {math.sqrt(self.max_speed2):g} m/s "
                    f"(largest speed {value:.3g} m/s): unstable run, lower sim.dt_s or soften the contact")
         elif code == ERR_OVERLAP:
-            msg = (f"bead {i} of env {e} overlaps more than sim.max_overlap_fraction × r = {self.max_overlap:.3g} m "
+            msg = (f"{what} of env {e} overlaps more than sim.max_overlap_fraction × r = {self.max_overlap:.3g} m "
                    f"(largest overlap {value:.3g} m): beads pushed through each other or a wall")
         elif code == ERR_LIST_OVERFLOW:
-            msg = (f"bead {i} of env {e} has more neighbours within the list cut-off than sim.max_neighbors = "
+            msg = (f"{what} of env {e} has more neighbours within the list cut-off than sim.max_neighbors = "
                    f"{self.max_nbr} (up to {count}); raise sim.max_neighbors to at least {count}")
         else:
             msg = "the CPU workers lost each other at a barrier (more workers than free cores?)"
@@ -296,9 +434,7 @@ class BeadEngine:
         f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
         self._write_env(e, self.cur, f32(x), f32(v), f32(w))
         if history is None:
-            if int(self.need_rebuild[e]) == 0:
-                self.need_rebuild[e] = 1
-                self.n_need[None] = int(self.n_need[None]) + 1
+            self._mark_rebuild(e)
         else:
             self._write_history(e, np.ascontiguousarray(history["nbr_count"], dtype=np.int32),
                                 np.ascontiguousarray(history["nbr"], dtype=np.int32), f32(history["shear"]),
@@ -321,3 +457,101 @@ class BeadEngine:
             "wall_shear": self.wall_shear.to_numpy()[:, :n],
             "x_ref": self.x_ref.to_numpy()[:, :n],
         }
+
+    # ----------------------------------------------------------------------------------------------
+    # Objects
+    @ti.kernel
+    def _write_object(self, e: ti.i32, par: ti.i32, local: ti.types.ndarray(), n: ti.i32, mass: ti.f32,
+                      inertia: ti.types.vector(3, ti.f32), x: ti.types.vector(3, ti.f32), q: ti.types.vector(4, ti.f32),
+                      v: ti.types.vector(3, ti.f32), w: ti.types.vector(3, ti.f32)):
+        for s in range(self.max_clump):
+            if s < n:
+                self.clump_local[e, s] = ti.Vector([local[s, 0], local[s, 1], local[s, 2]])
+            self.cl_nbr_count[e, s] = 0
+            for p in range(self.cl_plane_shear.shape[2]):
+                self.cl_plane_shear[e, s, p] = ti.Vector([0.0, 0.0, 0.0])
+            for f in range(2):
+                self.cl_finger_shear[e, s, f] = ti.Vector([0.0, 0.0, 0.0])
+                self.cl_finger_force[e, s, f] = ti.Vector([0.0, 0.0, 0.0])
+        self.clump_count[e] = n
+        self.obj_mass[e] = mass
+        self.obj_inertia[e] = inertia
+        self.obj_free[e] = 1
+        qn = q / q.norm()
+        self.obj_x[par, e] = x
+        self.obj_q[par, e] = qn
+        self.obj_v[par, e] = v
+        self.obj_w[par, e] = w
+        # L = R I Rᵀ ω
+        self.obj_L[par, e] = quat_rotate(qn, inertia * quat_rotate_inv(qn, w))
+
+    def set_object(self, e: int, local: np.ndarray, mass: float, inertia, x, q, v=(0, 0, 0), w=(0, 0, 0)) -> None:
+        """Place env e's object: clump centres ``local`` (S, 3) in its principal body frame, mass (kg),
+        principal inertia (3,) kg m², centre x (m), orientation q (w, x, y, z), velocity, spin (world)."""
+        local = np.ascontiguousarray(local, dtype=np.float32)
+        if len(local) > self.max_clump:
+            raise ValueError(f"object has {len(local)} clump spheres; this scene holds at most {self.max_clump}")
+        self._write_object(e, self.cur, local, len(local), float(mass), _vec(inertia), _vec(x), _vec(q, 4), _vec(v), _vec(w))
+        self._mark_rebuild(e)
+
+    def object_state(self) -> dict[str, np.ndarray]:
+        """Object x (E, 3) m, q (E, 4), v (E, 3) m/s, w (E, 3) rad/s, L (E, 3) kg m²/s of every env."""
+        return {k: getattr(self, "obj_" + k).to_numpy()[self.cur] for k in ("x", "q", "v", "w", "L")}
+
+    def set_object_free(self, e: int, free: bool) -> None:
+        """Hold env e's object in place (False) or let it move (True)."""
+        self.obj_free[e] = int(bool(free))
+        if not free:
+            self._zero_object_motion(e, self.cur)
+
+    @ti.kernel
+    def _zero_object_motion(self, e: ti.i32, par: ti.i32):
+        self.obj_v[par, e] = ti.Vector([0.0, 0.0, 0.0])
+        self.obj_w[par, e] = ti.Vector([0.0, 0.0, 0.0])
+        self.obj_L[par, e] = ti.Vector([0.0, 0.0, 0.0])
+
+    # ----------------------------------------------------------------------------------------------
+    # Gripper
+    def set_gripper(self, e: int, pos, yaw: float, opening: float) -> None:
+        """Place env e's gripper (tip-level centre pos (m), yaw (rad), opening (m)) at rest."""
+        self.gr_pos[e] = _vec(pos)
+        self.gr_yaw[e] = float(yaw)
+        self.gr_open[e] = float(opening)
+        self.gr_vel[e] = _vec((0, 0, 0))
+        self.gr_yaw_rate[e] = 0.0
+        self.gr_open_rate[e] = 0.0
+        self.gr_steps_left[e] = 0
+        self.gr_closing[e] = 0
+
+    def command_move(self, e: int, vel, yaw_rate: float, substeps: int) -> None:
+        """Move env e's gripper at velocity vel (m/s) and yaw rate (rad/s) for ``substeps`` substeps."""
+        self.gr_vel[e] = _vec(vel)
+        self.gr_yaw_rate[e] = float(yaw_rate)
+        self.gr_steps_left[e] = int(substeps)
+
+    def command_close(self, e: int, speed: float) -> None:
+        """Start closing env e's fingers, each at ``speed`` (m/s), until the force limit or closed."""
+        self.gr_closing[e] = 1
+        self.gr_open_rate[e] = -2.0 * float(speed)
+
+    def gripper_state(self) -> dict[str, np.ndarray]:
+        """pos (E, 3), yaw (E,), opening (E,), moving (E,) bool, closing (E,) bool."""
+        return {
+            "pos": self.gr_pos.to_numpy(), "yaw": self.gr_yaw.to_numpy(), "opening": self.gr_open.to_numpy(),
+            "moving": self.gr_steps_left.to_numpy() > 0, "closing": self.gr_closing.to_numpy() > 0,
+        }
+
+    def tactile(self) -> dict[str, np.ndarray]:
+        """Readout of the last substep, finger frame: net (E, 2, 3) N, force (E, 2, 3) N and point
+        (E, 2, 3) m of the largest grouped contact, count (E, 2)."""
+        return {"net": self.tac_net.to_numpy(), "force": self.tac_force.to_numpy(),
+                "point": self.tac_point.to_numpy(), "count": self.tac_count.to_numpy()}
+
+    def _mark_rebuild(self, e: int) -> None:
+        if int(self.need_rebuild[e]) == 0:
+            self.need_rebuild[e] = 1
+            self.n_need[None] = int(self.n_need[None]) + 1
+
+
+def _vec(a, n: int = 3):
+    return ti.Vector([float(c) for c in np.asarray(a, dtype=np.float64).reshape(n)])

@@ -37,7 +37,17 @@ class Scene:
             raise ConfigError(f"driver = {driver!r} is not available on {info.arch}: allowed 'phases'"
                               + (" or 'cpu'" if info.arch == "cpu" else ""))
         self.arch, self.threads, self.driver = info.arch, info.threads, driver
-        self._engine = BeadEngine(cfg, threads=info.threads, driver=driver)
+        self._shapes, self._clumps = {}, {}
+        if cfg.objects.shapes:
+            from . import shapes
+
+            for name in cfg.objects.shapes:
+                self._shapes[name] = shapes.get(name)
+                self._clumps[name] = self._shapes[name].clump(cfg.objects.sphere_radius_m, cfg.objects.spacing_m)
+        max_clump = max((len(c) for c in self._clumps.values()), default=0)
+        ref_mass = min((sh.mass_kg for sh in self._shapes.values()), default=0.1)
+        self._engine = BeadEngine(cfg, threads=info.threads, driver=driver, max_clump=max_clump, ref_object_mass=ref_mass)
+        self.object_names: list[str | None] = [None] * cfg.sim.num_envs  # the object placed in each env
         self._rng = np.random.default_rng(np.random.SeedSequence([cfg.sim.seed, 0x5EED]))
         self._bank = BedBank(cfg, progress=progress) if cfg.bed.initial == "settled" else None
         self.substeps = np.zeros(cfg.sim.num_envs, dtype=np.int64)  # substeps since each env's reset
@@ -189,7 +199,157 @@ class Scene:
         """Positions at env's last list build, (N, 3) m (what :meth:`neighbor_pairs` was built from)."""
         return self._engine.history()["x_ref"][env]
 
+    # ----------------------------------------------------------------------------------------------
+    # Objects
+    def _require(self, what: str) -> None:
+        if what == "object" and not self._shapes:
+            raise ConfigError("this scene has no object: set objects.shapes in its SceneConfig")
+        if what == "gripper" and not self.config.gripper.enabled:
+            raise ConfigError("this scene has no gripper: set gripper.enabled = True in its SceneConfig")
+
+    def shape(self, name: str):
+        """The :class:`geodem.shapes.RigidShape` of one of this scene's objects."""
+        self._require("object")
+        if name not in self._shapes:
+            raise ConfigError(f"object = {name!r} is not in this scene: allowed {', '.join(self._shapes)}")
+        return self._shapes[name]
+
+    def set_object(self, env_ids, name: str, position, orientation=(1.0, 0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0),
+                   angular_velocity=(0.0, 0.0, 0.0)) -> None:
+        """Place object ``name`` in the given envs: centre of mass ``position`` (m), orientation
+        quaternion (w, x, y, z) of its principal body frame, velocity (m/s), angular velocity (rad/s)."""
+        sh = self.shape(name)
+        vals = {f: _finite_vec(f, a, n) for f, a, n in (("position", position, 3), ("orientation", orientation, 4),
+                                                        ("velocity", velocity, 3), ("angular_velocity", angular_velocity, 3))}
+        if np.linalg.norm(vals["orientation"]) < 1e-6:
+            raise ConfigError("orientation is out of range: allowed a non-zero quaternion (w, x, y, z)")
+        for e in self._env_ids(env_ids):
+            self._engine.set_object(int(e), self._clumps[name], sh.mass_kg, sh.inertia_kg_m2, vals["position"],
+                                    vals["orientation"], vals["velocity"], vals["angular_velocity"])
+            self.object_names[e] = name
+
+    def object_state(self) -> dict[str, np.ndarray]:
+        """Objects of every env: ``x`` (E, 3) m, ``q`` (E, 4) (w, x, y, z), ``v`` (E, 3) m/s,
+        ``w`` (E, 3) rad/s, ``L`` (E, 3) kg m²/s (angular momentum about the centre of mass)."""
+        self._require("object")
+        return self._engine.object_state()
+
+    def clump_spheres(self, env: int = 0) -> tuple[np.ndarray, float]:
+        """World centres (S, 3) m of env's object clump spheres, and their radius in m."""
+        from .shapes import quat_rotate
+
+        st = self.object_state()
+        local = self._clumps[self.object_names[env]]
+        return st["x"][env] + quat_rotate(st["q"][env], local), self.config.objects.sphere_radius_m
+
+    # ----------------------------------------------------------------------------------------------
+    # Gripper
+    def set_gripper(self, env_ids, position, yaw: float = 0.0, opening: float | None = None) -> None:
+        """Place the gripper at rest: ``position`` = (x, y, z_tip) in m (the point between the
+        fingertips' lowest points), ``yaw`` in rad, ``opening`` = finger-centre distance in m
+        (default fully open). Finger 0 (left) sits at +opening/2 along the gripper's y axis."""
+        self._require("gripper")
+        g = self.config.gripper
+        pos = _finite_vec("position", position, 3)
+        yaw = float(_finite_vec("yaw", [yaw], 1)[0])
+        opening = g.max_opening_m if opening is None else float(_finite_vec("opening", [opening], 1)[0])
+        lo = 2 * g.finger_radius_m
+        if not lo <= opening <= g.max_opening_m:
+            raise ConfigError(f"opening = {opening:g} m is out of range: allowed [{lo:g}, {g.max_opening_m:g}] m")
+        for e in self._env_ids(env_ids):
+            self._engine.set_gripper(int(e), pos, yaw, opening)
+
+    def move_gripper(self, env_ids, displacement=(0.0, 0.0, 0.0), rotation: float = 0.0, speed: float | None = None,
+                     rotation_speed: float | None = None) -> int:
+        """Command a straight move by ``displacement`` (m, world) and a yaw change ``rotation`` (rad)
+        at ``speed`` (m/s) / ``rotation_speed`` (rad/s), defaults from the gripper config; both end
+        together. Returns the substeps the move takes (run them with :meth:`step` or
+        :meth:`run_gripper`). The motion is kinematic and continuous: beads and objects are pushed."""
+        self._require("gripper")
+        g = self.config.gripper
+        d = _finite_vec("displacement", displacement, 3)
+        rot = float(_finite_vec("rotation", [rotation], 1)[0])
+        speed = g.travel_speed_m_s if speed is None else speed
+        rotation_speed = g.rotation_speed_rad_s if rotation_speed is None else rotation_speed
+        _positive_scalar("speed", speed)
+        _positive_scalar("rotation_speed", rotation_speed)
+        n = int(np.ceil(max(np.linalg.norm(d) / speed, abs(rot) / rotation_speed) / self.dt - 1e-9))
+        if n > 0:
+            for e in self._env_ids(env_ids):
+                self._engine.command_move(int(e), d / (n * self.dt), rot / (n * self.dt), n)
+        return n
+
+    def close_gripper(self, env_ids, speed: float | None = None) -> None:
+        """Start closing the fingers (each at ``speed`` m/s) until the object pushes back with
+        ``gripper.force_limit_n`` or the fingers are fully closed; run it with :meth:`run_gripper`."""
+        self._require("gripper")
+        speed = self.config.gripper.closing_speed_m_s if speed is None else speed
+        _positive_scalar("speed", speed)
+        for e in self._env_ids(env_ids):
+            self._engine.command_close(int(e), speed)
+
+    def run_gripper(self, max_substeps: int, chunk: int = 100) -> int:
+        """Step until no env's gripper is moving or closing (or ``max_substeps``); returns substeps run."""
+        done = 0
+        while done < max_substeps:
+            st = self._engine.gripper_state()
+            if not (st["moving"].any() or st["closing"].any()):
+                break
+            n = min(chunk, max_substeps - done)
+            self.step(n)
+            done += n
+        return done
+
+    def gripper_state(self) -> dict[str, np.ndarray]:
+        """``pos`` (E, 3) m (x, y, z_tip), ``yaw`` (E,) rad, ``opening`` (E,) m, ``moving`` and
+        ``closing`` (E,) bool."""
+        self._require("gripper")
+        return self._engine.gripper_state()
+
+    def tactile(self) -> dict[str, np.ndarray]:
+        """Tactile readout of both fingers, sampled at the last substep of the last :meth:`step`.
+
+        In each finger's frame (origin at the centre of the finger base, z along the finger towards
+        the tip, x along the closing axis towards the other finger, y = z × x), with contacts grouped
+        per touching body (each bead one contact; the object's clump spheres one contact at their
+        force-weighted centroid): ``net`` (E, 2, 3) N, the net force on the finger; ``force``
+        (E, 2, 3) N and ``point`` (E, 2, 3) m, the largest grouped contact's force and its location
+        on the finger surface (zeros when untouched); ``count`` (E, 2), the grouped contacts.
+        Finger 0 is the left one (+y of the gripper)."""
+        self._require("gripper")
+        return self._engine.tactile()
+
+    def finger_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """Origins (E, 2, 3) m and axes (E, 2, 3, 3) of the finger frames in the world (rows: x, y, z
+        axes), so that a tactile vector f maps to the world as ``axes[e, k].T @ f``."""
+        st = self.gripper_state()
+        g = self.config.gripper
+        yaw = st["yaw"].astype(np.float64)
+        ey = np.stack([-np.sin(yaw), np.cos(yaw), np.zeros_like(yaw)], axis=1)
+        origins = np.empty((self.num_envs, 2, 3))
+        axes = np.empty((self.num_envs, 2, 3, 3))
+        for k, sign in ((0, 1.0), (1, -1.0)):
+            base = st["pos"].astype(np.float64) + sign * 0.5 * st["opening"][:, None] * ey
+            base[:, 2] += g.finger_length_m
+            origins[:, k] = base
+            ax = -sign * ey
+            az = np.broadcast_to([0.0, 0.0, -1.0], ax.shape)
+            axes[:, k] = np.stack([ax, np.cross(az, ax), az], axis=1)
+        return origins, axes
+
     @property
     def list_cutoff_m(self) -> float:
         """Verlet list cut-off distance between centres, 2r + skin, m."""
         return 2.0 * self._engine.radius + self._engine.skin
+
+
+def _finite_vec(name: str, a, n: int) -> np.ndarray:
+    a = np.asarray(a, dtype=np.float64)
+    if a.shape != (n,) or not np.isfinite(a).all():
+        raise ConfigError(f"{name} = {np.asarray(a).tolist()} is out of range: allowed {n} finite numbers (SI units)")
+    return a
+
+
+def _positive_scalar(name: str, v) -> None:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not np.isfinite(v) or v <= 0:
+        raise ConfigError(f"{name} = {v!r} is out of range: allowed a finite number > 0")

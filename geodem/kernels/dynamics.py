@@ -6,14 +6,14 @@ not depend on the thread count. Integration is semi-implicit (symplectic) Euler:
 v ← v + (F/m + g) dt, ω ← ω + τ/I dt, x ← x + v dt.
 """
 
-
 import taichi as ti
 
-from .guards import report_guard
-
 from ..contact import hertz_mindlin
+from .gripper import finger_contact
+from .guards import report_guard
+from .rigid import clump_forces, clump_world
 
-__all__ = ["advance_bead", "ERR_SPEED", "ERR_OVERLAP"]
+__all__ = ["advance_bead", "advance_clump", "ERR_SPEED", "ERR_OVERLAP"]
 
 ERR_SPEED = 1
 ERR_OVERLAP = 2
@@ -37,21 +37,43 @@ def advance_bead(st: ti.template(), e, i, par):
     max_delta = 0.0
     for k in range(st.nbr_count[e, i]):
         j = st.nbr[e, i, k]
-        d = st.x[par, e, j] - xi
-        d2 = d.dot(d)
-        if d2 < st.contact2:
-            dist = ti.sqrt(d2)
-            n = d / dist
-            delta = 2.0 * r - dist
-            wj = st.w[par, e, j]
-            v_rel = vi - st.v[par, e, j] + r * (wi + wj).cross(n)
-            f, t, s = hertz_mindlin(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, st.dt, st.law_bb)
-            st.shear[e, i, k] = s
-            force += f
-            torque += t
-            max_delta = ti.max(max_delta, delta)
+        is_bead = True
+        if ti.static(st.has_object):
+            is_bead = j < st.n_beads
+        if is_bead:
+            d = st.x[par, e, j] - xi
+            d2 = d.dot(d)
+            if d2 < st.contact2:
+                dist = ti.sqrt(d2)
+                n = d / dist
+                delta = 2.0 * r - dist
+                wj = st.w[par, e, j]
+                v_rel = vi - st.v[par, e, j] + r * (wi + wj).cross(n)
+                f, t, s = hertz_mindlin(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, st.dt, st.law_bb)
+                st.shear[e, i, k] = s
+                force += f
+                torque += t
+                max_delta = ti.max(max_delta, delta)
+            else:
+                st.shear[e, i, k] = ti.Vector([0.0, 0.0, 0.0])
         else:
-            st.shear[e, i, k] = ti.Vector([0.0, 0.0, 0.0])
+            if ti.static(st.has_object):
+                p, vp, _ = clump_world(st, e, j - st.n_beads, par)
+                d = p - xi
+                d2 = d.dot(d)
+                if d2 < st.contact2_bc:
+                    dist = ti.sqrt(d2)
+                    n = d / dist
+                    delta = r + st.clump_radius - dist
+                    wo = st.obj_w[par, e]
+                    v_rel = vi - vp + (st.clump_radius * wo + r * wi).cross(n)
+                    f, t, s = hertz_mindlin(n, delta, v_rel, wi - wo, st.shear[e, i, k], r, st.dt, st.law_bo)
+                    st.shear[e, i, k] = s
+                    force += f
+                    torque += t
+                    max_delta = ti.max(max_delta, delta)
+                else:
+                    st.shear[e, i, k] = ti.Vector([0.0, 0.0, 0.0])
     for p in ti.static(range(len(st.planes))):
         normal = ti.Vector(st.planes[p][0])  # inward unit normal
         gap = xi.dot(normal) - st.planes[p][1]
@@ -66,6 +88,14 @@ def advance_bead(st: ti.template(), e, i, par):
             max_delta = ti.max(max_delta, delta)
         else:
             st.wall_shear[e, i, p] = ti.Vector([0.0, 0.0, 0.0])
+    if ti.static(st.has_gripper):
+        for fi in ti.static(range(2)):
+            f, t, point, delta = finger_contact(st, e, fi, xi, vi, wi, r, st.bead_finger_shear, i, st.law_bf)
+            st.bf_force[e, i, fi] = -f
+            st.bf_point[e, i, fi] = point
+            force += f
+            torque += t
+            max_delta = ti.max(max_delta, delta)
     v_new = vi + force * (st.dt / st.mass)
     w_new = ti.Vector([0.0, 0.0, 0.0])
     if ti.static(st.rotation):
@@ -82,3 +112,17 @@ def advance_bead(st: ti.template(), e, i, par):
     moved = x_new - st.x_ref[e, i]
     if moved.dot(moved) > st.half_skin2:
         _flag_rebuild(st, e)
+
+
+@ti.func
+def advance_clump(st: ti.template(), e, s, par):
+    """Forces on clump sphere s of env e's object (the object integrates after all spheres)."""
+    if s < st.clump_count[e]:
+        p, overlap_frac = clump_forces(st, e, s, par)
+        if overlap_frac > st.max_overlap_fraction:
+            report_guard(st, ERR_OVERLAP, e, st.n_beads + s, overlap_frac * st.clump_radius)
+        # The object moves between list builds as beads do: the same skin rule applies.
+        # p is this substep's start position, one substep behind the beads' check: keep a margin.
+        moved = p - st.cl_x_ref[e, s]
+        if moved.dot(moved) > st.half_skin2_clump:
+            _flag_rebuild(st, e)

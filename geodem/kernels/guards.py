@@ -11,7 +11,7 @@ __all__ = ["report_guard"]
 
 @ti.func
 def report_guard(st: ti.template(), code: ti.template(), e, i, value):
-    """Raise guard ``code`` (severity = code) for bead i of env e with the offending ``value``."""
-    ti.atomic_min(st.err_where[code], e * st.n_beads + i)
+    """Raise guard ``code`` (severity = code) for item i of env e (a bead, or clump sphere i − N)."""
+    ti.atomic_min(st.err_where[code], e * (st.n_beads + st.n_clump_items) + i)
     ti.atomic_max(st.err_value[code], value)
     ti.atomic_max(st.err_code[None], code)

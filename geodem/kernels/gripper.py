@@ -1,0 +1,144 @@
+"""The kinematic two-finger gripper: capsule geometry, sphere–capsule contact, motion, tactile readout.
+
+Gripper state per env: tip-level centre c = (x, y, z_tip) between the fingers, yaw about z, opening
+(distance between finger centres). Finger 0 (left) sits at +opening/2 along the gripper's y axis,
+finger 1 (right) at −opening/2; each is a vertical capsule of radius r_f from z_tip (its lowest point)
+to z_tip + L (the palm). Finger frame: origin at the centre of the finger base (the palm end), z along
+the finger axis towards the tip, x along the closing axis towards the other finger, y = z × x.
+"""
+
+import taichi as ti
+
+from ..contact import hertz_mindlin
+
+__all__ = ["finger_axes", "finger_segment", "finger_contact", "update_gripper", "read_tactile"]
+
+
+@ti.func
+def finger_axes(st: ti.template(), e):
+    """Gripper forward (x) and closing (y) axes in the world, from its yaw."""
+    yaw = st.gr_yaw[e]
+    return ti.Vector([ti.cos(yaw), ti.sin(yaw), 0.0]), ti.Vector([-ti.sin(yaw), ti.cos(yaw), 0.0])
+
+
+@ti.func
+def finger_segment(st: ti.template(), e, fi: ti.template()):
+    """Lower and upper end of finger fi's axis segment (world) and its side sign (+1 left, −1 right)."""
+    sign = 1.0 if ti.static(fi == 0) else -1.0
+    _, ey = finger_axes(st, e)
+    c = st.gr_pos[e] + sign * 0.5 * st.gr_open[e] * ey
+    lower = ti.Vector([c[0], c[1], c[2] + st.finger_radius])
+    upper = ti.Vector([c[0], c[1], c[2] + st.finger_length])
+    return lower, upper, sign
+
+
+@ti.func
+def finger_contact(st: ti.template(), e, fi: ti.template(), p, vp, wp, radius, shear: ti.template(), idx, law: ti.template()):
+    """Contact of a sphere (centre p, velocity vp, spin wp, radius) with finger fi.
+
+    Updates the history ``shear[e, idx, fi]``. Returns (force on the sphere, torque on it about its
+    centre, contact point on the finger surface, overlap); zeros when apart.
+    """
+    lower, upper, sign = finger_segment(st, e, fi)
+    t = ti.min(ti.max((p[2] - lower[2]) / (upper[2] - lower[2]), 0.0), 1.0)
+    axis_pt = lower + t * (upper - lower)
+    d = p - axis_pt
+    dist = d.norm()
+    force = ti.Vector([0.0, 0.0, 0.0])
+    torque = ti.Vector([0.0, 0.0, 0.0])
+    point = ti.Vector([0.0, 0.0, 0.0])
+    delta = radius + st.finger_radius - dist
+    if delta > 0.0 and dist > 0.0:
+        n = -d / dist  # from the sphere towards the finger axis
+        point = axis_pt - st.finger_radius * n
+        _, ey = finger_axes(st, e)
+        w_g = ti.Vector([0.0, 0.0, st.gr_yaw_rate[e]])
+        v_finger = st.gr_vel[e] + w_g.cross(point - st.gr_pos[e]) + sign * 0.5 * st.gr_open_rate[e] * ey
+        v_rel = vp + radius * wp.cross(n) - v_finger
+        force, torque, s = hertz_mindlin(n, delta, v_rel, wp - w_g, shear[e, idx, fi], radius, st.dt, law)
+        shear[e, idx, fi] = s
+    else:
+        shear[e, idx, fi] = ti.Vector([0.0, 0.0, 0.0])
+        delta = 0.0
+    return force, torque, point, delta
+
+
+@ti.func
+def update_gripper(st: ti.template(), e):
+    """Advance env e's gripper by one substep of its commanded motion (kinematic, velocity-driven).
+
+    A translation/rotation runs for ``gr_steps_left`` substeps; closing runs until the force that the
+    object exerts along the closing axis on either finger reaches the force limit, or until the
+    fingers are fully closed. Bead forces do not stop the closing (they are ubiquitous, ~1 N).
+    """
+    if st.gr_steps_left[e] > 0:
+        st.gr_pos[e] += st.gr_vel[e] * st.dt
+        st.gr_yaw[e] += st.gr_yaw_rate[e] * st.dt
+        st.gr_steps_left[e] -= 1
+        if st.gr_steps_left[e] == 0:
+            st.gr_vel[e] = ti.Vector([0.0, 0.0, 0.0])
+            st.gr_yaw_rate[e] = 0.0
+    if st.gr_closing[e]:
+        _, ey = finger_axes(st, e)
+        grip = ti.max(st.gr_object_force[e, 0].dot(ey), -st.gr_object_force[e, 1].dot(ey))
+        if grip >= st.force_limit or st.gr_open[e] <= st.min_opening:
+            st.gr_closing[e] = 0
+            st.gr_open_rate[e] = 0.0
+        else:
+            st.gr_open[e] = ti.max(st.gr_open[e] + st.gr_open_rate[e] * st.dt, st.min_opening)
+
+
+@ti.func
+def read_tactile(st: ti.template(), e, fi: ti.template()):
+    """Reduce finger fi's contacts of the last substep into its tactile reading (finger frame).
+
+    Contacts are grouped per touching body: each bead is one contact; the clump spheres of the
+    object form one contact (summed force, force-weighted centroid). Writes the net force, the
+    largest grouped contact's force and point, and the number of grouped contacts.
+    """
+    lower, upper, sign = finger_segment(st, e, fi)
+    _, ey = finger_axes(st, e)
+    ax = -sign * ey  # towards the other finger
+    az = ti.Vector([0.0, 0.0, -1.0])  # towards the tip
+    ay = az.cross(ax)
+    net = ti.Vector([0.0, 0.0, 0.0])
+    best_f = ti.Vector([0.0, 0.0, 0.0])
+    best_p = ti.Vector([0.0, 0.0, 0.0])
+    best2 = 0.0
+    count = 0
+    for i in range(st.n_beads):
+        f = st.bf_force[e, i, fi]
+        f2 = f.dot(f)
+        if f2 > 0.0:
+            net += f
+            count += 1
+            if f2 > best2:
+                best2 = f2
+                best_f = f
+                best_p = st.bf_point[e, i, fi]
+    if ti.static(st.has_object):
+        fo = ti.Vector([0.0, 0.0, 0.0])
+        po = ti.Vector([0.0, 0.0, 0.0])
+        wsum = 0.0
+        for s in range(st.clump_count[e]):
+            f = st.cl_finger_force[e, s, fi]
+            fm = f.norm()
+            if fm > 0.0:
+                fo += f
+                po += fm * st.cl_finger_point[e, s, fi]
+                wsum += fm
+        if wsum > 0.0:
+            net += fo
+            count += 1
+            if fo.dot(fo) > best2:
+                best2 = fo.dot(fo)
+                best_f = fo
+                best_p = po / wsum
+    to_frame = ti.Matrix.rows([ax, ay, az])
+    st.tac_net[e, fi] = to_frame @ net
+    st.tac_force[e, fi] = to_frame @ best_f
+    point = ti.Vector([0.0, 0.0, 0.0])
+    if best2 > 0.0:
+        point = to_frame @ (best_p - upper)
+    st.tac_point[e, fi] = point
+    st.tac_count[e, fi] = count

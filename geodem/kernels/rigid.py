@@ -1,0 +1,141 @@
+"""Rigid objects as multi-sphere clumps: quaternion helpers, clump-sphere kinematics and contacts,
+and the 6-DOF integration of one object per env.
+
+Quaternions are (w, x, y, z), rotating body-frame vectors into the world. An object's state is its
+centre of mass x, orientation q, velocity v and angular momentum L (world frame); the angular velocity
+ω = R I⁻¹ Rᵀ L is kept beside it. Integrating L (not ω) makes a torque-free body conserve its angular
+momentum to round-off; the orientation advances by the exact rotation exp(½ ω dt).
+"""
+
+import taichi as ti
+
+from ..contact import hertz_mindlin
+from .gripper import finger_contact
+
+__all__ = ["quat_rotate", "quat_rotate_inv", "quat_mul", "clump_world", "clump_forces", "integrate_object"]
+
+
+@ti.func
+def quat_mul(a, b):
+    """Hamilton product a ⊗ b of (w, x, y, z) quaternions."""
+    return ti.Vector([
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+    ])
+
+
+@ti.func
+def quat_rotate(q, v):
+    """Rotate vector v by unit quaternion q."""
+    u = ti.Vector([q[1], q[2], q[3]])
+    t = 2.0 * u.cross(v)
+    return v + q[0] * t + u.cross(t)
+
+
+@ti.func
+def quat_rotate_inv(q, v):
+    """Rotate vector v by the inverse of unit quaternion q."""
+    u = ti.Vector([-q[1], -q[2], -q[3]])
+    t = 2.0 * u.cross(v)
+    return v + q[0] * t + u.cross(t)
+
+
+@ti.func
+def clump_world(st: ti.template(), e, s, par):
+    """World position and velocity of clump sphere s of env e's object at buffer ``par``."""
+    q = st.obj_q[par, e]
+    arm = quat_rotate(q, st.clump_local[e, s])
+    return st.obj_x[par, e] + arm, st.obj_v[par, e] + st.obj_w[par, e].cross(arm), arm
+
+
+@ti.func
+def clump_forces(st: ti.template(), e, s, par):
+    """Forces on clump sphere s from beads, walls and fingers; stores its force and torque about
+    the centre of mass, and the force it exerts on each finger (for the tactile readout)."""
+    rc = st.clump_radius
+    r = st.radius
+    p, vp, arm = clump_world(st, e, s, par)
+    wo = st.obj_w[par, e]
+    force = ti.Vector([0.0, 0.0, 0.0])
+    torque = ti.Vector([0.0, 0.0, 0.0])
+    max_delta = 0.0
+    for k in range(st.cl_nbr_count[e, s]):
+        j = st.cl_nbr[e, s, k]
+        d = st.x[par, e, j] - p
+        d2 = d.dot(d)
+        if d2 < st.contact2_bc:
+            dist = ti.sqrt(d2)
+            n = d / dist
+            delta = r + rc - dist
+            wj = st.w[par, e, j]
+            # same expression as the bead's side, so that the pair is exactly antisymmetric
+            v_rel = vp - st.v[par, e, j] + (rc * wo + r * wj).cross(n)
+            f, t, sh = hertz_mindlin(n, delta, v_rel, wo - wj, st.cl_shear[e, s, k], rc, st.dt, st.law_bo)
+            st.cl_shear[e, s, k] = sh
+            force += f
+            torque += t
+            max_delta = ti.max(max_delta, delta / r)
+        else:
+            st.cl_shear[e, s, k] = ti.Vector([0.0, 0.0, 0.0])
+    for pl in ti.static(range(len(st.planes))):
+        normal = ti.Vector(st.planes[pl][0])
+        gap = p.dot(normal) - st.planes[pl][1]
+        if gap < rc:
+            n = -normal
+            delta = rc - gap
+            v_rel = vp + rc * wo.cross(n)
+            f, t, sh = hertz_mindlin(n, delta, v_rel, wo, st.cl_plane_shear[e, s, pl], rc, st.dt, st.law_ow)
+            st.cl_plane_shear[e, s, pl] = sh
+            force += f
+            torque += t
+            max_delta = ti.max(max_delta, delta / rc)
+        else:
+            st.cl_plane_shear[e, s, pl] = ti.Vector([0.0, 0.0, 0.0])
+    if ti.static(st.has_gripper):
+        for fi in ti.static(range(2)):
+            f, t, point, delta = finger_contact(st, e, fi, p, vp, wo, rc, st.cl_finger_shear, s, st.law_of)
+            st.cl_finger_force[e, s, fi] = -f
+            st.cl_finger_point[e, s, fi] = point
+            force += f
+            torque += t
+            max_delta = ti.max(max_delta, delta / rc)
+    st.cl_force[e, s] = force
+    st.cl_torque[e, s] = torque + arm.cross(force)
+    return p, max_delta
+
+
+@ti.func
+def integrate_object(st: ti.template(), e, par):
+    """Sum the clump-sphere forces of env e's object (in sphere order) and integrate it into 1 - par."""
+    force = st.obj_mass[e] * st.gravity
+    torque = ti.Vector([0.0, 0.0, 0.0])
+    for s in range(st.clump_count[e]):
+        force += st.cl_force[e, s]
+        torque += st.cl_torque[e, s]
+    if ti.static(st.has_gripper):
+        for fi in ti.static(range(2)):
+            grip = ti.Vector([0.0, 0.0, 0.0])
+            for s in range(st.clump_count[e]):
+                grip += st.cl_finger_force[e, s, fi]
+            st.gr_object_force[e, fi] = grip
+    q = st.obj_q[par, e]
+    v = st.obj_v[par, e]
+    L = st.obj_L[par, e]
+    if st.obj_free[e]:
+        v += force * (st.dt / st.obj_mass[e])
+        L += torque * st.dt
+    w = quat_rotate(q, quat_rotate_inv(q, L) / st.obj_inertia[e])
+    angle = w.norm() * st.dt
+    if angle > 0.0:
+        axis = w / w.norm()
+        half = 0.5 * angle
+        dq = ti.Vector([ti.cos(half), axis[0] * ti.sin(half), axis[1] * ti.sin(half), axis[2] * ti.sin(half)])
+        q = quat_mul(dq, q)
+        q /= q.norm()
+    st.obj_x[1 - par, e] = st.obj_x[par, e] + v * st.dt
+    st.obj_v[1 - par, e] = v
+    st.obj_q[1 - par, e] = q
+    st.obj_L[1 - par, e] = L
+    st.obj_w[1 - par, e] = quat_rotate(q, quat_rotate_inv(q, L) / st.obj_inertia[e])
