@@ -1,0 +1,1075 @@
+"""Rigid objects pressed into the bed: meshes in their body frame, mass properties and sphere clumps.
+
+Every object is a :class:`RigidShape`: a watertight ``trimesh.Trimesh`` in the **body frame**
+(centre of mass at the origin, principal axes of inertia along x, y, z), its mass and its principal
+moments of inertia. SI units throughout: metres, kilograms, kg·m². Density is uniform.
+
+Body frame convention
+    Axes are ordered by ascending principal moment (x has the smallest moment, so a long object
+    lies along x and a flat one has z across its thickness). Where moments coincide (cube, ball,
+    the round cross-section of a can, the star's plane) the axes inside that degenerate plane are
+    the construction axes projected onto it, so a symmetric shape keeps its natural orientation. Signs:
+    each non-degenerate axis has its largest component positive, and z = x × y (right-handed).
+    The frame depends only on the mesh, so it is deterministic.
+
+Objects (PHYSICS.md; sizes and masses fixed)
+    :data:`TRAIN_OBJECTS` = cube, long_cuboid, ball, pentagram, l_shape, tomato_soup_can,
+    potted_meat_can; :data:`UNSEEN_OBJECTS` = clamp, toy_banana, utility_knife, screwdriver,
+    chocolate_box, coconut_water_can (shapes approximated, see the ``_build_*`` functions);
+    :func:`get` builds one by name (cached), :func:`from_mesh` takes a user mesh.
+
+Quaternions
+    (w, x, y, z), unit, Hamilton product; ``quat_to_matrix(q) @ v_body`` gives world coordinates
+    (an active rotation from the body frame to the world). Helpers return w >= 0.
+
+Only numpy and trimesh are used (trimesh's convex hull, used by :func:`resting_orientation`, needs
+scipy). Point/triangle queries (closest point, ray casts, inside tests) are brute-force numpy, so no
+spatial-index package (rtree, embree) is needed; they are fast for meshes of a few thousand faces.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+from .errors import ConfigError
+
+__all__ = [
+    "RigidShape",
+    "TRAIN_OBJECTS",
+    "UNSEEN_OBJECTS",
+    "ALL_OBJECTS",
+    "get",
+    "from_mesh",
+    "resting_orientation",
+    "rest_height_m",
+    "quat_to_matrix",
+    "matrix_to_quat",
+    "quat_multiply",
+    "quat_conjugate",
+    "quat_from_axis_angle",
+    "quat_rotate",
+]
+
+TRAIN_OBJECTS: tuple[str, ...] = (
+    "cube",
+    "long_cuboid",
+    "ball",
+    "pentagram",
+    "l_shape",
+    "tomato_soup_can",
+    "potted_meat_can",
+)
+UNSEEN_OBJECTS: tuple[str, ...] = (
+    "clamp",
+    "toy_banana",
+    "utility_knife",
+    "screwdriver",
+    "chocolate_box",
+    "coconut_water_can",
+)
+ALL_OBJECTS: tuple[str, ...] = TRAIN_OBJECTS + UNSEEN_OBJECTS
+
+# Accepted overall size of a user mesh, m (beads are 7 mm in radius, the container 0.32 m).
+_MIN_SIZE_M = 0.005
+_MAX_SIZE_M = 2.0
+
+
+# ----------------------------------------------------------------------------------------------
+# Quaternions (w, x, y, z)
+# ----------------------------------------------------------------------------------------------
+
+
+def _canonical(q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, dtype=np.float64)
+    n = np.linalg.norm(q)
+    if not np.isfinite(n) or n < 1e-12:
+        raise ConfigError(f"quaternion = {q.tolist()!r} is out of range: allowed four finite numbers, not all zero")
+    q = q / n
+    return -q if q[0] < 0 else q
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    """3×3 rotation matrix of the quaternion q = (w, x, y, z) (normalised first)."""
+    w, x, y, z = _canonical(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def matrix_to_quat(m) -> np.ndarray:
+    """Unit quaternion (w, x, y, z), w >= 0, of a 3×3 rotation matrix (Shepperd's method)."""
+    m = np.asarray(m, dtype=np.float64)
+    tr = np.trace(m)
+    if tr > max(m[0, 0], m[1, 1], m[2, 2]):
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+    elif m[0, 0] >= m[1, 1] and m[0, 0] >= m[2, 2]:
+        s = 2.0 * math.sqrt(max(1.0 + m[0, 0] - m[1, 1] - m[2, 2], 0.0))
+        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+    elif m[1, 1] >= m[2, 2]:
+        s = 2.0 * math.sqrt(max(1.0 + m[1, 1] - m[0, 0] - m[2, 2], 0.0))
+        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
+    else:
+        s = 2.0 * math.sqrt(max(1.0 + m[2, 2] - m[0, 0] - m[1, 1], 0.0))
+        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
+    return _canonical(np.array(q))
+
+
+def quat_multiply(a, b) -> np.ndarray:
+    """Hamilton product a ⊗ b (rotate by b, then by a)."""
+    w1, x1, y1, z1 = np.asarray(a, dtype=np.float64)
+    w2, x2, y2, z2 = np.asarray(b, dtype=np.float64)
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def quat_conjugate(q) -> np.ndarray:
+    """(w, −x, −y, −z): the inverse rotation of a unit quaternion."""
+    q = np.asarray(q, dtype=np.float64)
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+def quat_from_axis_angle(axis, angle_rad: float) -> np.ndarray:
+    """Rotation by ``angle_rad`` (right-hand rule) about ``axis`` (normalised first)."""
+    axis = np.asarray(axis, dtype=np.float64)
+    n = np.linalg.norm(axis)
+    if not np.isfinite(n) or n < 1e-12:
+        raise ConfigError(f"axis = {axis.tolist()!r} is out of range: allowed a finite non-zero 3-vector")
+    h = 0.5 * float(angle_rad)
+    return _canonical(np.concatenate([[math.cos(h)], math.sin(h) * axis / n]))
+
+
+def quat_rotate(q, v) -> np.ndarray:
+    """Rotate points/vectors ``v`` (..., 3) by q."""
+    return np.asarray(v, dtype=np.float64) @ quat_to_matrix(q).T
+
+
+# ----------------------------------------------------------------------------------------------
+# Brute-force point / ray / triangle queries (numpy only)
+# ----------------------------------------------------------------------------------------------
+
+
+def _chunks(n_queries: int, n_faces: int, budget: int = 1 << 19):
+    step = max(1, budget // max(1, n_faces))
+    for i in range(0, n_queries, step):
+        yield slice(i, min(n_queries, i + step))
+
+
+def _dot(a, b):
+    return np.einsum("...k,...k->...", a, b)
+
+
+def _closest_per_triangle(p: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """Closest point of each triangle (F, 3, 3) to ``p`` (..., 1, 3) -> (..., F, 3) (Ericson §5.1.5)."""
+    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+    ab, ac = b - a, c - a
+    ap, bp, cp = p - a, p - b, p - c
+    d1, d2 = _dot(ab, ap), _dot(ac, ap)
+    d3, d4 = _dot(ab, bp), _dot(ac, bp)
+    d5, d6 = _dot(ab, cp), _dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v = np.where(denom != 0, vb / denom, 0.0)
+        w = np.where(denom != 0, vc / denom, 0.0)
+        # Voronoi regions; the later assignments win (vertex A, then B, ... have priority)
+        e_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+        t_bc = np.clip(np.where(e_bc, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0), 0, 1)
+        v, w = np.where(e_bc, 1 - t_bc, v), np.where(e_bc, t_bc, w)
+        e_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+        t_ac = np.clip(np.where(e_ac, d2 / (d2 - d6), 0.0), 0, 1)
+        v, w = np.where(e_ac, 0.0, v), np.where(e_ac, t_ac, w)
+        v_c = (d6 >= 0) & (d5 <= d6)
+        v, w = np.where(v_c, 0.0, v), np.where(v_c, 1.0, w)
+        e_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+        t_ab = np.clip(np.where(e_ab, d1 / (d1 - d3), 0.0), 0, 1)
+        v, w = np.where(e_ab, t_ab, v), np.where(e_ab, 0.0, w)
+        v_b = (d3 >= 0) & (d4 <= d3)
+        v, w = np.where(v_b, 1.0, v), np.where(v_b, 0.0, w)
+        v_a = (d1 <= 0) & (d2 <= 0)
+        v, w = np.where(v_a, 0.0, v), np.where(v_a, 0.0, w)
+    return a + v[..., None] * ab + w[..., None] * ac
+
+
+def _closest_point(points: np.ndarray, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closest point on the triangle soup ``tris`` (F, 3, 3) to each of ``points`` (Q, 3): (q, dist)."""
+    out_q = np.empty_like(points)
+    out_d = np.empty(len(points))
+    for sl in _chunks(len(points), len(tris), budget=1 << 17):
+        p = points[sl, None, :]
+        q = _closest_per_triangle(p, tris)
+        d2q = _dot(q - p, q - p)
+        k = np.argmin(d2q, axis=1)
+        rows = np.arange(len(k))
+        out_q[sl] = q[rows, k]
+        out_d[sl] = np.sqrt(d2q[rows, k])
+    return out_q, out_d
+
+
+def _winding_number(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """Generalised winding number of a closed, outward-oriented triangle mesh at ``points`` (≈1 inside)."""
+    out = np.empty(len(points))
+    for sl in _chunks(len(points), len(tris)):
+        a = tris[None, :, 0] - points[sl, None]
+        b = tris[None, :, 1] - points[sl, None]
+        c = tris[None, :, 2] - points[sl, None]
+        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+        num = _dot(a, np.cross(b, c))
+        den = la * lb * lc + _dot(a, b) * lc + _dot(a, c) * lb + _dot(b, c) * la
+        out[sl] = np.arctan2(num, den).sum(axis=1) / (2.0 * math.pi)
+    return out
+
+
+def _ray_first_hit(origins: np.ndarray, dirs: np.ndarray, tris: np.ndarray, t_min: float) -> np.ndarray:
+    """Distance along unit ``dirs`` from ``origins`` to the first triangle hit beyond ``t_min`` (inf if none)."""
+    out = np.full(len(origins), np.inf)
+    a = tris[None, :, 0]
+    e1, e2 = tris[None, :, 1] - a, tris[None, :, 2] - a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for sl in _chunks(len(origins), len(tris)):
+            o, d = origins[sl, None], dirs[sl, None]
+            pv = np.cross(d, e2)
+            det = _dot(e1, pv)
+            inv = 1.0 / det
+            tv = o - a
+            u = _dot(tv, pv) * inv
+            qv = np.cross(tv, e1)
+            v = _dot(d, qv) * inv
+            t = _dot(e2, qv) * inv
+            eps = 1e-9
+            hit = (np.abs(det) > 1e-18) & (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps) & (t > t_min)
+            out[sl] = np.where(hit, t, np.inf).min(axis=1)
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# RigidShape
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class RigidShape:
+    """A rigid object: body-frame mesh, mass and principal moments (SI).
+
+    ``mesh`` is in the body frame (centre of mass at the origin, principal axes along x, y, z in
+    ascending order of moment; see the module docstring) and has ``mesh.density`` set so that
+    ``mesh.mass == mass_kg``. Treat it as read-only: shapes from :func:`get` are shared (cached).
+    """
+
+    name: str
+    mesh: trimesh.Trimesh
+    mass_kg: float
+    inertia_kg_m2: np.ndarray  # (3,) principal moments about the centre of mass, ascending
+    _clumps: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    @property
+    def volume_m3(self) -> float:
+        return float(self.mesh.volume)
+
+    @property
+    def density_kg_m3(self) -> float:
+        return self.mass_kg / self.volume_m3
+
+    @property
+    def bounding_radius_m(self) -> float:
+        """Largest distance of a vertex from the centre of mass, m."""
+        return float(np.linalg.norm(self.mesh.vertices, axis=1).max())
+
+    @property
+    def extents_m(self) -> np.ndarray:
+        """Axis-aligned size (3,) of the body-frame mesh, m."""
+        return np.asarray(self.mesh.extents, dtype=np.float64).copy()
+
+    def clump(self, sphere_radius_m: float, spacing_m: float) -> np.ndarray:
+        """Centres (S, 3), body frame, of spheres of radius ``sphere_radius_m`` approximating the solid.
+
+        ``spacing_m`` (at most ``2 × sphere_radius_m``) is the sphere spacing along the surface.
+        Deterministic (no random numbers); ``r`` = radius, ``s`` = spacing below.
+
+        1. Surface samples. Candidates: a square grid of pitch ``s/5`` on every face, plus points
+           ``s/5`` apart on sharp edges (dihedral angle > 20°) and their vertices. Farthest-point
+           sampling picks first the sharp corners, then along the sharp edges, then over the faces,
+           until every candidate is within ``s/√3`` of a pick (the covering radius of a hexagonal
+           lattice of pitch ``s``): picks are at least ``s/√3`` apart, about ``s`` on average.
+        2. Inset. A pick ``p`` with outward normal ``n`` (the face's; the bisector on an edge, the
+           vertex normal at a corner) gives the centre ``p − t n`` with ``t = min(r, h/2)``, ``h``
+           the thickness of the solid along ``−n`` (a ray cast). Where the solid is at least
+           ``2r`` thick the sphere is tangent to the surface from inside; in a part thinner than
+           ``2r`` (the screwdriver's shaft, the knife's blade) the centre stays on the mid-surface
+           and the sphere pokes out by ``r − h/2``: the part is kept, thickened to ``2r``, rather
+           than lost. No centre is ever outside the mesh.
+        3. Edges and corners. A centre closer than ``r`` to a face other than its own (near a
+           convex edge or corner, or a concave edge) is moved by the least move that puts it
+           ``r`` from every such face (linearised, a few iterations), but never more than
+           ``r + 0.3 s`` from its sample and only while that makes it deeper. So faces are
+           matched exactly and convex edges are rounded: the clump lies min(0.41 r, 0.3 s) inside
+           a right-angled edge and 0.3 s inside a cube corner, while (at ``s = r``) spheres poke
+           out of the faces by ~0.08 r along such edges and ~0.25 r at corners. Thin wedges
+           (the star's tips) are pushed in only that far, so they keep spheres near the tip.
+        4. A centre within ``s/2`` of an earlier one that is about as close to its sample
+           (within ``s/4``) is dropped.
+
+        What a contact model gets (checked on all 13 objects at r = s = 4 mm and 5 mm): every
+        point of the mesh surface is within ``r + s/2`` of a centre, and every sphere overlaps a
+        neighbour (``s <= 2r``), so no bead can pass between spheres; away from sharp edges and
+        thin parts the clump's surface lies within about ``s²/(6r)`` (< 0.3 r at ``s = r``) of
+        the mesh. Cost: brute-force numpy queries, 0.5–5 s for these meshes (≤ 2,240 faces) at
+        ``s = r = 4 mm``, growing with faces × spheres. Cached per (radius, spacing) on the
+        shape; a copy is returned.
+        """
+        r, s = sphere_radius_m, spacing_m
+        for nm, v in (("sphere_radius_m", r), ("spacing_m", s)):
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"{nm} = {v!r} is out of range: allowed a finite number > 0 (m)")
+        if s > 2.0 * r:
+            raise ConfigError(
+                f"spacing_m = {s!r} is out of range: allowed (0, 2 × sphere_radius_m = {2 * r:g}] m "
+                "(wider spacing leaves gaps between neighbouring spheres)"
+            )
+        if r >= self.bounding_radius_m:
+            raise ConfigError(
+                f"sphere_radius_m = {r!r} is out of range: allowed (0, {self.bounding_radius_m:.4g}) m "
+                f"(the bounding radius of {self.name}; parts thinner than 2 × radius get thickened)"
+            )
+        key = (float(r), float(s))
+        if key not in self._clumps:
+            centres = _clump(self.mesh, float(r), float(s))
+            centres.setflags(write=False)
+            self._clumps[key] = centres
+        return self._clumps[key].copy()
+
+
+def _surface_candidates(tris: np.ndarray, pitch: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points of a square grid of pitch <= ``pitch`` laid on every face (in the face's own frame,
+    along its longest edge, cell-centred) and their face ids; a face too small for a grid point
+    gets its centroid. Every point of a face is within about ``pitch`` of a candidate."""
+    pts, fids = [], []
+    for f, (p0, p1, p2) in enumerate(tris):
+        lengths = [np.linalg.norm(p1 - p0), np.linalg.norm(p2 - p1), np.linalg.norm(p0 - p2)]
+        k = int(np.argmax(lengths))
+        a, b, c = [(p0, p1, p2), (p1, p2, p0), (p2, p0, p1)][k]  # a→b is the longest edge
+        length = lengths[k]
+        eu = (b - a) / length
+        cu = float((c - a) @ eu)
+        ev = (c - a) - cu * eu
+        cv = float(np.linalg.norm(ev))
+        if cv <= 0.0:
+            continue
+        ev /= cv
+        nu, nv = int(math.ceil(length / pitch)), int(math.ceil(cv / pitch))
+        u = (np.arange(nu) + 0.5) * (length / nu)
+        v = (np.arange(nv) + 0.5) * (cv / nv)
+        uu, vv = np.meshgrid(u, v, indexing="ij")
+        uu, vv = uu.ravel(), vv.ravel()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lim = np.where(uu <= cu, cv * uu / cu if cu > 0 else cv, cv * (length - uu) / (length - cu) if cu < length else cv)
+        inside = vv <= lim
+        if not inside.any():
+            pts.append(((p0 + p1 + p2) / 3.0)[None])
+            fids.append(np.array([f]))
+            continue
+        pts.append(a + uu[inside, None] * eu + vv[inside, None] * ev)
+        fids.append(np.full(int(inside.sum()), f))
+    return np.concatenate(pts), np.concatenate(fids)
+
+
+def _farthest_point_sampling(points: np.ndarray, cover: float, seeds=None) -> np.ndarray:
+    """Indices picked by farthest-point sampling until every point lies within ``cover`` of a pick.
+
+    Starts from ``seeds`` (indices, kept in order) or else from the lexicographically smallest
+    point; ties go to the lower index. A max-heap with lazy deletion and a uniform grid (cell
+    ``cover``) keep it near O(N log N).
+    """
+    import heapq
+
+    n = len(points)
+    if seeds is None or len(seeds) == 0:
+        seeds = [int(np.lexsort((points[:, 2], points[:, 1], points[:, 0]))[0])]
+    seeds = [int(i) for i in seeds]
+    ijk = np.floor((points - points.min(axis=0)) / cover).astype(np.int64)
+    dims = ijk.max(axis=0) + 1
+    code = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    order = np.argsort(code, kind="stable")
+    uniq, start, count = np.unique(code[order], return_index=True, return_counts=True)
+    dist = np.full(n, np.inf)
+    for sl in _chunks(len(seeds), n, budget=1 << 22):
+        block = points[seeds[sl], None, :] - points[None, :, :]
+        np.minimum(dist, np.sqrt(_dot(block, block)).min(axis=0), out=dist)
+    heap = list(zip((-dist).tolist(), range(n)))
+    heapq.heapify(heap)
+    picks = list(seeds)
+    offsets: dict[int, np.ndarray] = {}
+    while heap:
+        neg, k = heapq.heappop(heap)
+        if -neg != dist[k]:
+            continue  # stale entry
+        if dist[k] <= cover:
+            break
+        picks.append(k)
+        m = int(math.ceil(dist[k] / cover))
+        if (2 * m + 1) ** 3 >= len(uniq):
+            idx = np.arange(n)
+        else:
+            if m not in offsets:
+                g = np.arange(-m, m + 1)
+                offsets[m] = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+            cells = ijk[k] + offsets[m]
+            cells = cells[np.all((cells >= 0) & (cells < dims), axis=1)]
+            codes = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+            pos = np.minimum(np.searchsorted(uniq, codes), len(uniq) - 1)
+            pos = pos[uniq[pos] == codes]  # occupied cells only
+            idx = np.concatenate([order[start[q] : start[q] + count[q]] for q in pos])
+        d_new = np.linalg.norm(points[idx] - points[k], axis=1)
+        upd = d_new < dist[idx]
+        idx, d_new = idx[upd], d_new[upd]
+        dist[idx] = d_new
+        for i, d in zip(idx.tolist(), d_new.tolist()):
+            heapq.heappush(heap, (-d, i))
+    return np.asarray(picks)
+
+
+def _sharp_features(mesh: trimesh.Trimesh, pitch: float, angle_deg: float = 20.0):
+    """Points on sharp edges (dihedral > ``angle_deg``), at most ``pitch`` apart, with their
+    bisector normals, and the indices among them of corners (a sharp-edge end, three or more
+    sharp edges, or two meeting at more than 30°)."""
+    angles = np.asarray(mesh.face_adjacency_angles)
+    sharp = angles > math.radians(angle_deg)
+    if not sharp.any():
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+    verts = np.asarray(mesh.vertices, dtype=np.float64)
+    fn = np.asarray(mesh.face_normals, dtype=np.float64)
+    edges = np.asarray(mesh.face_adjacency_edges)[sharp]
+    pairs = np.asarray(mesh.face_adjacency)[sharp]
+    bis = fn[pairs[:, 0]] + fn[pairs[:, 1]]
+    bis /= np.maximum(np.linalg.norm(bis, axis=1), 1e-300)[:, None]
+    pts, nrm = [], []
+    for (i, j), nb in zip(edges, bis):
+        a, b = verts[i], verts[j]
+        k = max(1, int(math.ceil(np.linalg.norm(b - a) / pitch)))
+        t = np.arange(1, k)[:, None] / k  # interior points; vertices are added once below
+        pts.append(a + t * (b - a))
+        nrm.append(np.repeat(nb[None], len(t), axis=0))
+    # vertices on sharp edges; corners: not exactly two sharp edges, or two meeting at > 30°
+    flat_e = edges.ravel()
+    order = np.argsort(flat_e, kind="stable")
+    vids, first, counts = np.unique(flat_e[order], return_index=True, return_counts=True)
+    corner = counts != 2
+    two = np.nonzero(counts == 2)[0]
+    if len(two):
+        slots = order[np.stack([first[two], first[two] + 1], axis=1)]  # positions in edges.ravel()
+        other = edges.ravel()[slots ^ 1]  # the far end of each of the two edges
+        d1 = verts[other[:, 0]] - verts[vids[two]]
+        d2 = verts[vids[two]] - verts[other[:, 1]]
+        cosang = np.einsum("ij,ij->i", d1, d2) / np.maximum(np.linalg.norm(d1, axis=1) * np.linalg.norm(d2, axis=1), 1e-300)
+        corner[two] = cosang < math.cos(math.radians(30.0))
+    vpts = verts[vids]
+    vn = np.asarray(mesh.vertex_normals, dtype=np.float64)[vids]
+    all_pts = np.concatenate([vpts] + pts)
+    all_nrm = np.concatenate([vn] + nrm)
+    return all_pts, all_nrm, np.nonzero(corner)[0]
+
+
+def _closest_all(points: np.ndarray, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closest point on every triangle (Q, F, 3) and its distance (Q, F) for each query point."""
+    qs, ds = [], []
+    for sl in _chunks(len(points), len(tris), budget=1 << 17):
+        q = _closest_per_triangle(points[sl, None, :], tris)
+        qs.append(q)
+        ds.append(np.linalg.norm(q - points[sl, None, :], axis=-1))
+    return np.concatenate(qs), np.concatenate(ds)
+
+
+def _plane_groups(tris: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Group id per face: faces on the same plane (normal and offset equal to ~1e-7) share one."""
+    scale = max(float(np.abs(tris).max()), 1e-300)
+    offset = np.einsum("ij,ij->i", normals, tris[:, 0]) / scale
+    key = np.round(np.column_stack([normals, offset]) * 1e7).astype(np.int64)
+    _, inverse = np.unique(key, axis=0, return_inverse=True)
+    return inverse.ravel()
+
+
+def _signed_depth(points: np.ndarray, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance to the surface (> 0 inside, < 0 outside) and the closest surface point."""
+    q, d = _closest_point(points, tris)
+    inside = _winding_number(points, tris) > 0.5
+    return np.where(inside, d, -d), q
+
+
+def _push_moves(c: np.ndarray, tris: np.ndarray, normals: np.ndarray, group: np.ndarray, r: float) -> np.ndarray:
+    """Least-norm moves (Q, 3) putting each centre ``r`` from every face closer than ``r`` (linearised).
+
+    One constraint per plane (coplanar triangles act as one face) whose closest point is the foot
+    of the perpendicular, plus the closest surface point itself when it lies on an edge or vertex
+    (a concave one: at a convex feature the foot on an adjacent face is closer).
+    """
+    q_all, d_all = _closest_all(c, tris)
+    g_order = np.argsort(group, kind="stable")
+    g_start = np.r_[0, np.nonzero(np.diff(group[g_order]))[0] + 1]
+    g_end = np.r_[g_start[1:], len(g_order)]
+    d_sorted = d_all[:, g_order]
+    g_min = np.minimum.reduceat(d_sorted, g_start, axis=1)
+    plane_all = np.einsum("fk,fk->f", normals, tris[:, 0])[None, :] - c @ normals.T  # > 0: inside
+    on_face = np.abs(d_all - plane_all) <= 1e-9 * r + 1e-6 * d_all
+    moves = np.zeros((len(c), 3))
+    for i in range(len(c)):
+        rows, rhs = [], []
+        for gi in np.nonzero(g_min[i] < r)[0]:
+            f = g_order[g_start[gi] + int(np.argmin(d_sorted[i, g_start[gi] : g_end[gi]]))]
+            if on_face[i, f]:
+                rows.append(-normals[f])
+                rhs.append(r - d_all[i, f])
+        f = int(np.argmin(d_all[i]))
+        if d_all[i, f] < r and d_all[i, f] > 1e-12 * r and not on_face[i, f]:
+            rows.append((c[i] - q_all[i, f]) / d_all[i, f])
+            rhs.append(r - d_all[i, f])
+        if rows:
+            moves[i] = np.linalg.lstsq(np.asarray(rows), np.asarray(rhs), rcond=None)[0]
+    return moves
+
+
+def _clump(mesh: trimesh.Trimesh, r: float, s: float) -> np.ndarray:
+    tris = np.asarray(mesh.triangles, dtype=np.float64)
+    normals = np.asarray(mesh.face_normals, dtype=np.float64)
+    cover = s / math.sqrt(3.0)
+    e_pts, e_nrm, corners = _sharp_features(mesh, s / 5.0)
+    cand, fid = _surface_candidates(tris, s / 5.0)
+    cand = np.concatenate([e_pts, cand])
+    cand_n = np.concatenate([e_nrm, normals[fid]])
+    seeds = None
+    if len(e_pts):  # sharp corners first, then the sharp edges, then the faces
+        seeds = _farthest_point_sampling(e_pts, cover, seeds=corners if len(corners) else None)
+    pick = _farthest_point_sampling(cand, cover, seeds=seeds)
+    p, n = cand[pick], cand_n[pick]
+    # 2. inset by min(r, half the thickness along -n)
+    thick = _ray_first_hit(p, -n, tris, t_min=1e-6 * r)
+    c = p - np.minimum(r, 0.5 * thick)[:, None] * n
+    depth, _ = _signed_depth(c, tris)
+    # 3. push centres shallower than r away from the faces closer than r (linearised: the
+    #    least-norm move that puts each of them r away), never farther than `reach` from the
+    #    sample, and only if the centre gets deeper
+    reach = r + 0.3 * s
+    group = _plane_groups(tris, normals)
+    for _ in range(6):
+        todo = np.nonzero((depth > 0) & (depth < r * (1.0 - 1e-2)))[0]
+        if len(todo) == 0:
+            break
+        moves = np.zeros((len(todo), 3))
+        for sl in _chunks(len(todo), len(tris), budget=1 << 17):
+            moves[sl] = _push_moves(c[todo[sl]], tris, normals, group, r)
+        improved = np.zeros(len(todo), dtype=bool)
+        for frac in (1.0, 0.5, 0.25):
+            rest = np.nonzero(~improved & np.any(moves != 0, axis=1))[0]
+            if len(rest) == 0:
+                break
+            idx = todo[rest]
+            trial = c[idx] + frac * moves[rest]
+            off = trial - p[idx]
+            far = np.linalg.norm(off, axis=1)
+            trial = np.where((far > reach)[:, None], p[idx] + off * (reach / np.maximum(far, 1e-300))[:, None], trial)
+            d_new, _ = _signed_depth(trial, tris)
+            better = d_new > depth[idx] + 1e-9 * r
+            c[idx[better]], depth[idx[better]] = trial[better], d_new[better]
+            improved[rest[better]] = True
+        if not improved.any():
+            break
+    inside = depth > 0  # a centre outside the solid would be a ray-cast failure; never keep one
+    c, p = c[inside], p[inside]
+    # 4. drop a centre within spacing/2 of an earlier kept one if that one is about as close to
+    #    the drop's own surface sample (so no surface is uncovered by dropping it)
+    own = np.linalg.norm(p - c, axis=1)
+    keep: list[int] = []
+    cell = 0.5 * s
+    grid: dict[tuple[int, int, int], list[int]] = {}
+    keys = np.floor(c / cell).astype(np.int64)
+    for i in range(len(c)):
+        kx, ky, kz = (int(v) for v in keys[i])
+        near = [
+            j
+            for dx in (-1, 0, 1)
+            for dy in (-1, 0, 1)
+            for dz in (-1, 0, 1)
+            for j in grid.get((kx + dx, ky + dy, kz + dz), ())
+        ]
+        if near:
+            cj = c[near]
+            close = np.linalg.norm(cj - c[i], axis=1) < 0.5 * s
+            covers = np.linalg.norm(cj - p[i], axis=1) <= own[i] + 0.25 * s
+            if np.any(close & covers):
+                continue
+        keep.append(i)
+        grid.setdefault((kx, ky, kz), []).append(i)
+    return np.ascontiguousarray(c[keep])
+
+
+# ----------------------------------------------------------------------------------------------
+# Mass properties and the body frame
+# ----------------------------------------------------------------------------------------------
+
+
+def _principal_frame(inertia: np.ndarray) -> np.ndarray:
+    """Rotation R (columns = body axes in the input frame) diagonalising ``inertia``; see module docstring."""
+    w, v = np.linalg.eigh(inertia)
+    scale = max(float(np.abs(w).max()), 1e-300)
+    groups: list[list[int]] = [[0]]
+    for i in (1, 2):
+        if w[i] - w[groups[-1][0]] <= 1e-6 * scale:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    axes = []
+    for g in groups:
+        if len(g) == 1:
+            a = v[:, g[0]].copy()
+            k = int(np.argmax(np.round(np.abs(a), 9)))
+            axes.append(a if a[k] > 0 else -a)
+            continue
+        basis = v[:, g]
+        proj = basis @ basis.T  # projector onto the degenerate subspace; columns = projected axes
+        norms = np.linalg.norm(proj, axis=0)
+        chosen: list[tuple[int, np.ndarray]] = []
+        for j in sorted(range(3), key=lambda j: (-round(float(norms[j]), 9), j)):
+            u = proj[:, j].copy()
+            for _, e in chosen:
+                u -= (u @ e) * e
+            if np.linalg.norm(u) > 1e-6:
+                chosen.append((j, u / np.linalg.norm(u)))
+            if len(chosen) == len(g):
+                break
+        chosen.sort(key=lambda je: je[0])
+        for j, u in chosen:
+            axes.append(u if u[j] >= 0 else -u)
+    rot = np.column_stack(axes)
+    if np.linalg.det(rot) < 0:
+        rot[:, 2] *= -1.0
+    return rot
+
+
+def _make_shape(name: str, mesh: trimesh.Trimesh, mass_kg: float) -> RigidShape:
+    """Move ``mesh`` (watertight, outward) to its centre-of-mass principal frame and wrap it."""
+    props = trimesh.triangles.mass_properties(np.asarray(mesh.triangles, dtype=np.float64), density=1.0)
+    volume = float(props["volume"])
+    com = np.asarray(props["center_mass"], dtype=np.float64)
+    inertia = np.asarray(props["inertia"], dtype=np.float64) * (mass_kg / volume)
+    rot = _principal_frame(inertia)
+    verts = (np.asarray(mesh.vertices, dtype=np.float64) - com) @ rot
+    body = trimesh.Trimesh(vertices=verts, faces=np.asarray(mesh.faces), process=False)
+    body.density = mass_kg / volume
+    principal = np.diag(rot.T @ inertia @ rot).copy()
+    principal.setflags(write=False)
+    return RigidShape(name=name, mesh=body, mass_kg=float(mass_kg), inertia_kg_m2=principal)
+
+
+# ----------------------------------------------------------------------------------------------
+# Mesh construction
+# ----------------------------------------------------------------------------------------------
+
+
+def _ear_clip(poly: np.ndarray) -> list[tuple[int, int, int]]:
+    """Triangles (indices, counter-clockwise) of a simple counter-clockwise 2-D polygon."""
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    idx = list(range(len(poly)))
+    eps = 1e-12 * float(np.ptp(poly, axis=0).max()) ** 2
+    tris = []
+    while len(idx) > 3:
+        m = len(idx)
+        for k in range(m):
+            i0, i1, i2 = idx[k - 1], idx[k], idx[(k + 1) % m]
+            a, b, c = poly[i0], poly[i1], poly[i2]
+            if cross(a, b, c) <= eps:
+                continue
+            inside = False
+            for j in idx:
+                if j in (i0, i1, i2):
+                    continue
+                p = poly[j]
+                if cross(a, b, p) > -eps and cross(b, c, p) > -eps and cross(c, a, p) > -eps:
+                    inside = True
+                    break
+            if not inside:
+                tris.append((i0, i1, i2))
+                idx.pop(k)
+                break
+        else:
+            raise ValueError("polygon cannot be ear-clipped (not simple?)")
+    tris.append(tuple(idx))
+    return tris
+
+
+def _flat_cap(ring: np.ndarray) -> list[tuple[int, int, int]]:
+    """Triangulate a planar ring; triangles are ordered like the ring (same turning sense)."""
+    centre = ring.mean(axis=0)
+    normal = np.zeros(3)
+    for i in range(len(ring)):  # Newell's method
+        normal += np.cross(ring[i] - centre, ring[(i + 1) % len(ring)] - centre)
+    k = int(np.argmax(np.abs(normal)))  # drop that coordinate: exact 2-D coordinates
+    i, j = [(1, 2), (2, 0), (0, 1)][k]
+    pts = ring[:, [i, j]]
+    if normal[k] < 0:  # make the ring counter-clockwise in (i, j)
+        pts = pts[::-1]
+        n = len(ring)
+        return [(n - 1 - a, n - 1 - c, n - 1 - b) for a, b, c in _ear_clip(pts)]
+    return _ear_clip(pts)
+
+
+def _loft(rings: list[np.ndarray], start="flat", end="flat") -> trimesh.Trimesh:
+    """Closed mesh through ``rings`` (each (K, 3), corresponding points in order).
+
+    A cap is ``"flat"`` (the end ring is planar and triangulated) or an apex point (3,) (a fan).
+    """
+    k = len(rings[0])
+    verts = [np.asarray(r, dtype=np.float64) for r in rings]
+    faces = []
+    for i in range(len(rings) - 1):
+        for j in range(k):
+            a, b = i * k + j, i * k + (j + 1) % k
+            c, d = (i + 1) * k + (j + 1) % k, (i + 1) * k + j
+            faces += [(a, b, c), (a, c, d)]
+    n_ring = len(rings) * k
+    last = (len(rings) - 1) * k
+    extra = []
+    if isinstance(start, str):
+        faces += [(c, b, a) for a, b, c in _flat_cap(verts[0])]
+    else:
+        s = n_ring + len(extra)
+        extra.append(np.asarray(start, dtype=np.float64))
+        faces += [(s, (j + 1) % k, j) for j in range(k)]
+    if isinstance(end, str):
+        faces += [(last + a, last + b, last + c) for a, b, c in _flat_cap(verts[-1])]
+    else:
+        e = n_ring + len(extra)
+        extra.append(np.asarray(end, dtype=np.float64))
+        faces += [(e, last + j, last + (j + 1) % k) for j in range(k)]
+    v = np.concatenate(verts + ([np.stack(extra)] if extra else []))
+    mesh = trimesh.Trimesh(vertices=v, faces=np.asarray(faces), process=True)
+    if mesh.volume < 0:
+        mesh.invert()
+    if not (mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0):
+        raise AssertionError("internal: built mesh is not a closed solid")
+    return mesh
+
+
+def _prism(poly, thickness: float) -> trimesh.Trimesh:
+    """Extrude a simple counter-clockwise polygon (x, y) over z in [−t/2, t/2]."""
+    poly = np.asarray(poly, dtype=np.float64)
+    area = 0.5 * np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1])
+    if area < 0:
+        poly = poly[::-1]
+    lo = np.column_stack([poly, np.full(len(poly), -0.5 * thickness)])
+    hi = np.column_stack([poly, np.full(len(poly), 0.5 * thickness)])
+    return _loft([lo, hi])
+
+
+def _revolve(profile, segments: int, ax: float = 1.0, ay: float = 1.0) -> trimesh.Trimesh:
+    """Solid of revolution about z of the profile [(ρ, z), ...] (ρ > 0), closed by poles at its end z.
+
+    ``ax``/``ay`` scale x/y, giving an elliptic cross-section.
+    """
+    phi = 2.0 * math.pi * np.arange(segments) / segments
+    rings = [np.column_stack([ax * rho * np.cos(phi), ay * rho * np.sin(phi), np.full(segments, z)]) for rho, z in profile]
+    return _loft(rings, start=(0.0, 0.0, profile[0][1]), end=(0.0, 0.0, profile[-1][1]))
+
+
+def _rounded_rect(lx: float, ly: float, radius: float, per_corner: int = 7) -> np.ndarray:
+    pts = []
+    for cx, cy, a0 in ((1, 1, 0.0), (-1, 1, 90.0), (-1, -1, 180.0), (1, -1, 270.0)):
+        ang = np.radians(a0 + np.linspace(0.0, 90.0, per_corner))
+        pts.append(
+            np.column_stack([cx * (0.5 * lx - radius) + radius * np.cos(ang), cy * (0.5 * ly - radius) + radius * np.sin(ang)])
+        )
+    return np.concatenate(pts)
+
+
+def _build_box(lx, ly, lz):
+    return lambda: trimesh.creation.box(extents=(lx, ly, lz))
+
+
+def _build_ball():
+    return trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+
+
+def _build_pentagram():
+    """Five-point star (outer radius 0.045, inner 0.018) in x–y, 0.03 thick in z."""
+    ang = np.radians(90.0 + 36.0 * np.arange(10))
+    rad = np.where(np.arange(10) % 2 == 0, 0.045, 0.018)
+    return _prism(np.column_stack([rad * np.cos(ang), rad * np.sin(ang)]), 0.03)
+
+
+def _build_l_shape():
+    """Legs 0.15 (x) and 0.08 (y) long (outer lengths), 0.04 wide, 0.04 thick (z)."""
+    poly = [(0, 0), (0.15, 0), (0.15, 0.04), (0.04, 0.04), (0.04, 0.08), (0, 0.08)]
+    return _prism(poly, 0.04)
+
+
+def _build_can(diameter, height, segments=64):
+    def build():
+        r = 0.5 * diameter
+        return _revolve([(r, 0.0), (r, height)], segments)
+
+    return build
+
+
+def _build_potted_meat_can():
+    """Rounded box 0.097 × 0.050 footprint (corner radius 0.012), 0.082 tall."""
+    return _prism(_rounded_rect(0.097, 0.050, 0.012), 0.082)
+
+
+def _build_clamp():
+    """C frame (0.09 wide, 0.09 tall, 0.018 bars) opening to +x, with a 0.012 screw bar.
+
+    The bar passes through the top arm, sticks 0.025 out above it (0.115 overall height) and
+    reaches down into the jaw gap; the outline is extruded 0.027 in z.
+    """
+    poly = [
+        (0, 0), (0.09, 0), (0.09, 0.018), (0.018, 0.018), (0.018, 0.072), (0.068, 0.072), (0.068, 0.035),
+        (0.080, 0.035), (0.080, 0.072), (0.09, 0.072), (0.09, 0.09), (0.080, 0.09), (0.080, 0.115),
+        (0.068, 0.115), (0.068, 0.09), (0, 0.09),
+    ]  # fmt: skip
+    return _prism(poly, 0.027)
+
+
+def _build_toy_banana(segments=32, arc_rings=24, cap_rings=6):
+    """Capsule of radius 0.018 bent on a circular arc of 80°, 0.19 long end to end (with its round ends)."""
+    a = 0.018
+    half = math.radians(40.0)
+    rc = (0.095 - a) / math.sin(half)  # chord of the centre line + two radii = 0.19
+    psi = 2.0 * math.pi * np.arange(segments) / segments
+    ez = np.array([0.0, 0.0, 1.0])
+
+    def ring(centre, radial, radius):
+        return centre + radius * (np.cos(psi)[:, None] * radial + np.sin(psi)[:, None] * ez)
+
+    def frame(phi):
+        centre = rc * np.array([math.sin(phi), math.cos(phi), 0.0])
+        radial = np.array([math.sin(phi), math.cos(phi), 0.0])
+        tangent = np.array([math.cos(phi), -math.sin(phi), 0.0])
+        return centre, radial, tangent
+
+    rings = []
+    c0, r0, t0 = frame(-half)
+    beta = np.linspace(0.0, 0.5 * math.pi, cap_rings + 1)[1:-1]  # latitudes of the round end, pole excluded
+    for b in beta[::-1]:
+        rings.append(ring(c0 - a * math.sin(b) * t0, r0, a * math.cos(b)))
+    for phi in np.linspace(-half, half, arc_rings + 1):
+        c, rad, _ = frame(phi)
+        rings.append(ring(c, rad, a))
+    c1, r1, t1 = frame(half)
+    for b in beta:
+        rings.append(ring(c1 + a * math.sin(b) * t1, r1, a * math.cos(b)))
+    return _loft(rings, start=c0 - a * t0, end=c1 + a * t1)
+
+
+def _build_utility_knife():
+    """Handle box 0.10 × 0.025 × 0.015 (x × y × z) and a blade 0.05 long tapering to its tip.
+
+    The blade's section goes from 0.019 × 0.003 at the handle to 0.004 × 0.0015 at the tip, so it is
+    thinner than a bead and than typical clump spheres (see :meth:`RigidShape.clump`).
+    """
+
+    def rect(x, hy, hz):
+        return np.array([(x, -hy, -hz), (x, hy, -hz), (x, hy, hz), (x, -hy, hz)], dtype=np.float64)
+
+    rings = [
+        rect(-0.075, 0.0125, 0.0075),
+        rect(0.025, 0.0125, 0.0075),
+        rect(0.025, 0.0095, 0.0015),
+        rect(0.075, 0.002, 0.00075),
+    ]
+    return _loft(rings)
+
+
+def _build_screwdriver():
+    """Shaft 0.006 diameter × 0.115 (z from 0) and handle 0.031 diameter × 0.10 on one axis."""
+    return _revolve([(0.003, 0.0), (0.003, 0.115), (0.0155, 0.115), (0.0155, 0.215)], 48)
+
+
+def _build_coconut_water_can():
+    """Elliptic cylinder, section 0.065 × 0.045, 0.12 tall."""
+    return _revolve([(1.0, 0.0), (1.0, 0.12)], 64, ax=0.0325, ay=0.0225)
+
+
+# name -> (builder, mass in kg); sizes in the builders
+_SPEC: dict[str, tuple] = {
+    "cube": (_build_box(0.05, 0.05, 0.05), 0.10),
+    "long_cuboid": (_build_box(0.16, 0.04, 0.04), 0.20),
+    "ball": (_build_ball, 0.10),
+    "pentagram": (_build_pentagram, 0.08),
+    "l_shape": (_build_l_shape, 0.25),
+    "tomato_soup_can": (_build_can(0.066, 0.101), 0.349),
+    "potted_meat_can": (_build_potted_meat_can, 0.370),
+    "clamp": (_build_clamp, 0.125),
+    "toy_banana": (_build_toy_banana, 0.066),
+    "utility_knife": (_build_utility_knife, 0.08),
+    "screwdriver": (_build_screwdriver, 0.097),
+    "chocolate_box": (_build_box(0.110, 0.089, 0.035), 0.187),
+    "coconut_water_can": (_build_coconut_water_can, 0.35),
+}
+
+
+@functools.lru_cache(maxsize=None)
+def _get_cached(name: str) -> RigidShape:
+    builder, mass = _SPEC[name]
+    return _make_shape(name, builder(), mass)
+
+
+def get(name: str) -> RigidShape:
+    """The named object of PHYSICS.md (one of :data:`ALL_OBJECTS`), built once and cached."""
+    if not isinstance(name, str) or name not in _SPEC:
+        raise ConfigError(f"object = {name!r} is out of range: allowed one of {', '.join(ALL_OBJECTS)}")
+    return _get_cached(name)
+
+
+# ----------------------------------------------------------------------------------------------
+# User meshes
+# ----------------------------------------------------------------------------------------------
+
+
+def from_mesh(mesh_or_path, mass: float | None = None, density: float | None = None, name: str | None = None) -> RigidShape:
+    """A :class:`RigidShape` from a ``trimesh.Trimesh`` or a mesh file (STL, OBJ, PLY, …).
+
+    Units: the mesh must be in **metres**. A mesh larger than 2 m or smaller than 5 mm overall is
+    refused with a :class:`ConfigError` that suggests a scale (CAD files are often in mm:
+    ``mesh.apply_scale(0.001)``).
+
+    Give exactly one of ``mass`` (kg) or ``density`` (kg/m³); density is uniform. Volume, centre of
+    mass and inertia come from trimesh's mass properties of the closed surface; the returned mesh
+    is a copy moved to the centre-of-mass principal frame (the input is not modified).
+
+    Checks and repairs: vertices are merged and degenerate or duplicate faces dropped (a warning
+    says how many); a mesh that is still not watertight is a :class:`ConfigError` (its volume and
+    inertia would be meaningless); inconsistent face winding is repaired with
+    ``trimesh.repair.fix_winding`` and an inside-out mesh (negative volume) is inverted, each with a
+    ``UserWarning``; a zero-volume mesh is an error.
+    """
+    if (mass is None) == (density is None):
+        field_name = "mass" if mass is not None else "mass/density"
+        raise ConfigError(
+            f"{field_name}: give exactly one of mass (kg) or density (kg/m³); got mass={mass!r}, density={density!r}"
+        )
+    for nm, v in (("mass", mass), ("density", density)):
+        if v is not None and not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
+            raise ConfigError(f"{nm} = {v!r} is out of range: allowed a finite number > 0 ({'kg' if nm == 'mass' else 'kg/m³'})")
+
+    if isinstance(mesh_or_path, trimesh.Trimesh):
+        src = mesh_or_path
+        default_name = "mesh"
+    elif isinstance(mesh_or_path, (str, os.PathLike)):
+        path = os.fspath(mesh_or_path)
+        if not os.path.isfile(path):
+            raise ConfigError(f"mesh = {path!r} is out of range: allowed an existing mesh file (STL, OBJ, PLY) or a trimesh.Trimesh")
+        try:
+            src = trimesh.load(path, force="mesh")
+        except Exception as exc:  # trimesh raises many kinds for unreadable files
+            raise ConfigError(f"mesh = {path!r} could not be read as a triangle mesh: {exc}") from exc
+        if not isinstance(src, trimesh.Trimesh):
+            raise ConfigError(f"mesh = {path!r} did not load as a single triangle mesh (got {type(src).__name__})")
+        default_name = os.path.splitext(os.path.basename(path))[0]
+    else:
+        raise ConfigError(f"mesh = {type(mesh_or_path).__name__} is out of range: allowed a trimesh.Trimesh or a path to a mesh file")
+    label = name if name is not None else default_name
+
+    if len(src.faces) == 0:
+        raise ConfigError(f"mesh {label!r} has no faces: allowed a closed (watertight) triangle mesh")
+    mesh = trimesh.Trimesh(vertices=np.asarray(src.vertices, dtype=np.float64), faces=np.asarray(src.faces), process=True)
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise ConfigError(f"mesh {label!r} has non-finite vertex coordinates")
+    n0 = len(mesh.faces)
+    mesh.update_faces(mesh.nondegenerate_faces())
+    mesh.update_faces(mesh.unique_faces())
+    mesh.remove_unreferenced_vertices()
+    if len(mesh.faces) < n0:
+        warnings.warn(f"mesh {label!r}: dropped {n0 - len(mesh.faces)} degenerate or duplicate faces", stacklevel=2)
+    if len(mesh.faces) < 4:
+        raise ConfigError(f"mesh {label!r} is degenerate ({len(mesh.faces)} non-degenerate faces): allowed a closed solid")
+
+    size = float(np.max(mesh.extents))
+    if size > _MAX_SIZE_M or size < _MIN_SIZE_M:
+        hint = ""
+        for factor, unit in ((0.001, "mm"), (0.01, "cm"), (0.0254, "inch")):
+            if _MIN_SIZE_M <= size * factor <= 0.5:
+                hint = f"; if it is in {unit}, scale it by {factor:g} (mesh.apply_scale({factor:g})) first"
+                break
+        raise ConfigError(
+            f"mesh {label!r} is {size:.4g} m across: allowed [{_MIN_SIZE_M:g}, {_MAX_SIZE_M:g}] m "
+            f"(meshes must be in metres){hint}"
+        )
+
+    if not mesh.is_watertight:
+        edges = mesh.edges_sorted
+        _, counts = np.unique(edges, axis=0, return_counts=True)
+        open_edges = int(np.sum(counts == 1))
+        raise ConfigError(
+            f"mesh {label!r} is not watertight ({open_edges} open edges, {int(np.sum(counts > 2))} edges with more "
+            "than two faces): allowed a closed surface; its volume and inertia would be wrong. "
+            "Close the holes first (e.g. trimesh.repair.fill_holes, or a mesh tool)"
+        )
+    if not mesh.is_winding_consistent:
+        trimesh.repair.fix_winding(mesh)
+        if not mesh.is_winding_consistent:
+            raise ConfigError(f"mesh {label!r} has face winding that cannot be made consistent (non-orientable?)")
+        warnings.warn(f"mesh {label!r}: inconsistent face winding repaired (trimesh.repair.fix_winding)", stacklevel=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        volume = float(mesh.volume)
+    box_volume = float(np.prod(mesh.extents))
+    if not math.isfinite(volume) or abs(volume) <= 1e-6 * box_volume:
+        raise ConfigError(f"mesh {label!r} has zero volume ({volume:.3g} m³): allowed a solid with volume > 0")
+    if volume < 0:
+        mesh.invert()
+        warnings.warn(f"mesh {label!r} was inside out (negative volume); faces inverted", stacklevel=2)
+        volume = -volume
+    m = float(mass) if mass is not None else float(density) * volume
+    return _make_shape(label, mesh, m)
+
+
+# ----------------------------------------------------------------------------------------------
+# Resting pose
+# ----------------------------------------------------------------------------------------------
+
+
+def resting_orientation(shape: RigidShape) -> np.ndarray:
+    """Quaternion (w, x, y, z) that turns the body frame into the shape's most stable pose on a floor.
+
+    "Most stable" is the pose with the lowest centre of mass: the object lies on the face of its
+    convex hull closest to the centre of mass (that face is always statically stable, since the
+    foot of the perpendicular lies in it). Ties (symmetric shapes) go to the face whose normal is
+    closest to −z, then −y, then −x of the body frame, so a shape that already lies on its −z face
+    gets the identity. The rotation is the shortest one taking that normal to world −z.
+    """
+    hull = shape.mesh.convex_hull
+    normals = np.asarray(hull.face_normals, dtype=np.float64)
+    dist = np.einsum("ij,ij->i", normals, np.asarray(hull.triangles, dtype=np.float64)[:, 0])
+    tol = 1e-7 * shape.bounding_radius_m
+    cand = np.nonzero(dist <= dist.min() + tol)[0]
+    keys = np.round(normals[cand], 6)
+    best = cand[np.lexsort((keys[:, 0], keys[:, 1], keys[:, 2]))[0]]
+    n = normals[best]
+    down = np.array([0.0, 0.0, -1.0])
+    axis = np.cross(n, down)
+    s, c = np.linalg.norm(axis), float(n @ down)
+    if s < 1e-12:
+        return np.array([1.0, 0.0, 0.0, 0.0]) if c > 0 else np.array([0.0, 1.0, 0.0, 0.0])
+    return quat_from_axis_angle(axis, math.atan2(s, c))
+
+
+def rest_height_m(shape: RigidShape, quat) -> float:
+    """Height of the centre of mass above a floor the shape touches when turned by ``quat``, m."""
+    return float(-quat_rotate(quat, shape.mesh.vertices)[:, 2].min())
