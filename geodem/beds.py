@@ -18,18 +18,20 @@ import numpy as np
 
 from .config import BedConfig, SceneConfig, config_hash, lattice_shape
 
-__all__ = ["PHYSICS_VERSION", "lattice_positions", "bed_seed", "cache_dir", "BedBank"]
+__all__ = ["PHYSICS_VERSION", "lattice_positions", "near_points", "bed_seed", "cache_dir", "BedBank"]
 
 # Bump whenever the contact law, the integrator or the bed construction changes.
 PHYSICS_VERSION = 1
 
 
-def lattice_positions(bed: BedConfig, rng: np.random.Generator) -> np.ndarray:
+def lattice_positions(bed: BedConfig, rng: np.random.Generator, exclude=None) -> np.ndarray:
     """Initial bead centres (count, 3) in m: a jittered lattice, x fastest, then y, then z.
 
     Pitch 2r + gap, centred in the box footprint, first layer at z = r + gap; each coordinate gets
     U[−jitter, +jitter] drawn from ``rng`` for the whole lattice, then the first ``count`` sites are
-    kept. For a full lattice this is exactly the anchors' ``make_scene.py`` recipe.
+    kept. For a full lattice this is exactly the anchors' ``make_scene.py`` recipe. ``exclude``
+    (a function of site centres (M, 3) returning a bool mask) drops sites, e.g. those inside a
+    buried object; layers are added on top until ``count`` sites remain.
     """
     nx, ny, nz = lattice_shape(bed)
     r = bed.bead_radius_m
@@ -37,10 +39,26 @@ def lattice_positions(bed: BedConfig, rng: np.random.Generator) -> np.ndarray:
     x0 = 0.5 * (bed.container_x_m - (nx - 1) * pitch)
     y0 = 0.5 * (bed.container_y_m - (ny - 1) * pitch)
     z0 = r + bed.lattice_gap_m
-    k, j, i = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
-    pos = np.stack([x0 + i.ravel() * pitch, y0 + j.ravel() * pitch, z0 + k.ravel() * pitch], axis=1)
-    pos += rng.uniform(-bed.lattice_jitter_m, bed.lattice_jitter_m, size=pos.shape)
-    return pos[: bed.count]
+    while True:
+        k, j, i = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+        pos = np.stack([x0 + i.ravel() * pitch, y0 + j.ravel() * pitch, z0 + k.ravel() * pitch], axis=1)
+        pos += rng.uniform(-bed.lattice_jitter_m, bed.lattice_jitter_m, size=pos.shape)
+        if exclude is not None:
+            pos = pos[~exclude(pos)]
+        if len(pos) >= bed.count:
+            return pos[: bed.count]
+        nz += 1
+        rng = np.random.default_rng(rng.integers(2**63))  # a fresh stream for the taller lattice
+
+
+def near_points(points: np.ndarray, centres: np.ndarray, distance: float) -> np.ndarray:
+    """Mask of ``points`` (M, 3) within ``distance`` of any of ``centres`` (S, 3)."""
+    mask = np.zeros(len(points), dtype=bool)
+    for lo in range(0, len(centres), 256):
+        c = centres[lo:lo + 256]
+        d2 = ((points[:, None, :] - c[None, :, :]) ** 2).sum(-1)
+        mask |= (d2 < distance * distance).any(axis=1)
+    return mask
 
 
 def bed_seed(seed: int, index: int) -> np.random.Generator:
@@ -55,16 +73,24 @@ def cache_dir() -> Path:
 
 
 def _bank_key(cfg: SceneConfig) -> str:
+    from .layout import EpisodeLayout
+
     sim = cfg.sim
     physics = (sim.dt_s, sim.gravity_m_s2, sim.skin_fraction, sim.max_neighbors, sim.bead_rotation)
-    return config_hash(cfg.bead, cfg.wall, replace(cfg.bed, initial="lattice"), physics, sim.seed, PHYSICS_VERSION)
+    parts = [cfg.bead, cfg.wall, replace(cfg.bed, initial="lattice"), physics, sim.seed, PHYSICS_VERSION]
+    if cfg.objects.shapes or cfg.gripper.enabled:
+        parts += [cfg.objects, cfg.gripper, cfg.pairs, EpisodeLayout()]
+    return config_hash(*parts)
 
 
 class BedBank:
     """The settled beds of one configuration, built on first use and then read from disk.
 
     ``beds`` maps array names to arrays with a leading bed index: x, v, w (bank, N, 3) and the
-    contact history (``nbr_count``, ``nbr``, ``shear``, ``wall_shear``, ``x_ref``).
+    contact history (``nbr_count``, ``nbr``, ``shear``, ``wall_shear``, ``x_ref``); with objects also
+    ``object_index`` (into ``objects.shapes``) and ``obj_x``, ``obj_q``, ``obj_v``, ``obj_w`` with the
+    clump contact history (``cl_*``); with a gripper its ``gr_pos``, ``gr_yaw``, ``gr_open``. Bed b
+    holds object ``shapes[b % len(shapes)]`` ahead of the left (even b) or right (odd b) finger.
     """
 
     def __init__(self, cfg: SceneConfig, progress: bool = True):
@@ -91,8 +117,7 @@ class BedBank:
         sim = replace(self.config.sim, num_envs=bed.bank_size)
         scene = Scene(replace(self.config, bed=bed, sim=sim))
         scene.settle(bed.settle_time_s, progress=progress, desc=f"settling {bed.bank_size} beds")
-        beds = dict(scene._engine.state())
-        beds.update(scene._engine.history())
+        beds = scene._snapshot()
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_suffix(f".{os.getpid()}.tmp.npz")
         np.savez_compressed(tmp, **beds)

@@ -70,6 +70,7 @@ class BedConfig:
     walls: bool = True
     initial: str = "lattice"  # what reset() restores: "lattice" (unsettled) or "settled" (from the bank)
     bank_size: int = 8  # settled beds kept per configuration
+    gripper_inserted: bool = False  # banked beds settle around the gripper at its episode start pose
     settle_time_s: float = 1.0  # settling time before a bed is banked
 
 
@@ -119,6 +120,7 @@ class ObjectConfig:
     spacing_m: float = 0.004
     material: MaterialConfig = field(default_factory=MaterialConfig)  # E and ν of the object's surface
     max_neighbors: int = 16  # bead list slots per clump sphere
+    bead_slots: int = 48  # extra list slots per bead for nearby clump spheres
 
 
 @dataclass(frozen=True)
@@ -257,6 +259,7 @@ def _validate_parts(cfg: SceneConfig) -> None:
     _check(ob.spacing_m <= 2.0 * ob.sphere_radius_m, "objects.spacing_m", ob.spacing_m,
            f"(0, 2 × sphere_radius_m = {2 * ob.sphere_radius_m:g}] so that the clump has no holes")
     _integer("objects.max_neighbors", ob.max_neighbors, 1, 128)
+    _integer("objects.bead_slots", ob.bead_slots, 1, 256)
     _validate_material("objects.material", ob.material)
     g = cfg.gripper
     for name in ("finger_radius_m", "finger_length_m", "max_opening_m", "travel_speed_m_s", "rotation_speed_rad_s",

@@ -67,7 +67,8 @@ class BeadEngine:
         self.n_envs = E = sim.num_envs
         self.n_beads = bed.count  # beads per env (0 for a table without beads)
         N = max(1, bed.count)  # allocation size: Taichi fields cannot be empty
-        self.max_nbr = K = sim.max_neighbors
+        self.sim_max_nbr = sim.max_neighbors
+        self.max_nbr = K = sim.max_neighbors + (cfg.objects.bead_slots if max_clump > 0 else 0)
         r = bed.bead_radius_m
         self.radius = r
         self.mass = mat.density_kg_m3 * 4.0 / 3.0 * math.pi * r**3
@@ -390,8 +391,15 @@ class BeadEngine:
             msg = (f"{what} of env {e} overlaps more than sim.max_overlap_fraction × r = {self.max_overlap:.3g} m "
                    f"(largest overlap {value:.3g} m): beads pushed through each other or a wall")
         elif code == ERR_LIST_OVERFLOW:
-            msg = (f"{what} of env {e} has more neighbours within the list cut-off than sim.max_neighbors = "
-                   f"{self.max_nbr} (up to {count}); raise sim.max_neighbors to at least {count}")
+            if i < self.n_beads:
+                extra = self.max_nbr - self.sim_max_nbr
+                slots = f"sim.max_neighbors = {self.sim_max_nbr}" + (f" + objects.bead_slots = {extra}" if extra else "")
+                msg = (f"{what} of env {e} has more neighbours within the list cut-off than {slots} "
+                       f"(up to {count}); raise sim.max_neighbors to at least {count - extra}"
+                       + (" (or objects.bead_slots, for the clump spheres near a bead)" if extra else ""))
+            else:
+                msg = (f"{what} of env {e} has more beads within the list cut-off than objects.max_neighbors = "
+                       f"{self.max_nbr_clump} (up to {count}); raise objects.max_neighbors to at least {count}")
         else:
             msg = "the CPU workers lost each other at a barrier (more workers than free cores?)"
         raise SimulationError(msg)
@@ -413,6 +421,9 @@ class BeadEngine:
             self.nbr_count[e, i] = 0
             for p in range(self.wall_shear.shape[2]):
                 self.wall_shear[e, i, p] = ti.Vector([0.0, 0.0, 0.0])
+            if ti.static(self.has_gripper):
+                for f in ti.static(range(2)):
+                    self.bead_finger_shear[e, i, f] = ti.Vector([0.0, 0.0, 0.0])
 
     @ti.kernel
     def _write_history(self, e: ti.i32, count: ti.types.ndarray(), nbr: ti.types.ndarray(),
@@ -509,6 +520,36 @@ class BeadEngine:
         self.obj_v[par, e] = ti.Vector([0.0, 0.0, 0.0])
         self.obj_w[par, e] = ti.Vector([0.0, 0.0, 0.0])
         self.obj_L[par, e] = ti.Vector([0.0, 0.0, 0.0])
+
+    @ti.kernel
+    def _write_clump_history(self, e: ti.i32, count: ti.types.ndarray(), nbr: ti.types.ndarray(), shear: ti.types.ndarray(),
+                             plane_shear: ti.types.ndarray(), finger_shear: ti.types.ndarray(), x_ref: ti.types.ndarray()):
+        for s in range(count.shape[0]):
+            self.cl_nbr_count[e, s] = count[s]
+            for k in range(self.max_nbr_clump):
+                self.cl_nbr[e, s, k] = nbr[s, k]
+                for c in ti.static(range(3)):
+                    self.cl_shear[e, s, k][c] = shear[s, k, c]
+            for p in range(self.cl_plane_shear.shape[2]):
+                for c in ti.static(range(3)):
+                    self.cl_plane_shear[e, s, p][c] = plane_shear[s, p, c]
+            for f in ti.static(range(2)):
+                for c in ti.static(range(3)):
+                    self.cl_finger_shear[e, s, f][c] = finger_shear[s, f, c]
+            for c in ti.static(range(3)):
+                self.cl_x_ref[e, s][c] = x_ref[s, c]
+
+    _CLUMP_HISTORY = ("cl_nbr_count", "cl_nbr", "cl_shear", "cl_plane_shear", "cl_finger_shear", "cl_x_ref")
+
+    def object_history(self) -> dict[str, np.ndarray]:
+        """Clump-sphere contact lists and history of every env, (E, S, ...)."""
+        return {k: getattr(self, k).to_numpy() for k in self._CLUMP_HISTORY}
+
+    def set_object_history(self, e: int, hist: dict) -> None:
+        """Restore env e's clump contact history (arrays without the env axis), after set_object."""
+        a = [np.ascontiguousarray(hist[k], dtype=np.int32 if k.endswith(("count", "nbr")) else np.float32)
+             for k in self._CLUMP_HISTORY]
+        self._write_clump_history(e, *a)
 
     # ----------------------------------------------------------------------------------------------
     # Gripper

@@ -102,22 +102,83 @@ class Scene:
         return ids.astype(np.int64)
 
     def reset(self, env_ids: Iterable[int] | None = None) -> None:
-        """Restore the initial bed of the given envs (all if None); other envs are not touched.
+        """Restore the initial state of the given envs (all if None); other envs are not touched.
 
         With ``bed.initial == "settled"`` each env gets a bed drawn from the bank (seeded by
-        ``sim.seed``, history included); otherwise env e gets its jittered lattice (seed, e).
+        ``sim.seed``, contact history included). Otherwise env e gets a fresh start seeded by
+        (seed, e): its object (if any) at the episode layout of index e (:mod:`geodem.layout`), the
+        gripper at the layout's start (inserted at working depth if ``bed.gripper_inserted``, else
+        above the box), and the jittered lattice of beads with the sites they occupy removed.
         """
-        zeros = np.zeros((self.num_beads, 3))
         for e in self._env_ids(env_ids):
+            e = int(e)
             if self._bank is not None:
                 b = int(self._rng.integers(len(self._bank)))
-                bed = self._bank.bed(b)
-                self._engine.set_env(int(e), bed["x"], bed["v"], bed["w"], history=bed)
+                self._restore(e, self._bank.bed(b))
                 self.bed_index[e] = b
             else:
-                x = lattice_positions(self.config.bed, bed_seed(self.config.sim.seed, int(e)))
-                self._engine.set_env(int(e), x, zeros, zeros)
+                self._fresh(e)
             self.substeps[e] = 0
+
+    def _fresh(self, e: int) -> None:
+        from .beds import near_points
+
+        cfg = self.config
+        rng = bed_seed(cfg.sim.seed, e)
+        blocked = []
+        layout = None
+        if self._shapes:
+            from .layout import make_layout
+
+            layout = make_layout(e, rng, cfg.objects.shapes, self._shapes, self._clumps, cfg.objects.sphere_radius_m,
+                                 (cfg.bed.container_x_m, cfg.bed.container_y_m), cfg.gripper.max_opening_m)
+            self.set_object([e], layout.object_name, layout.object_pos, layout.object_quat)
+            centres, rc = self.clump_spheres(e)
+            blocked.append((centres, cfg.bed.bead_radius_m + rc + cfg.bed.lattice_gap_m))
+        if cfg.gripper.enabled:
+            g = cfg.gripper
+            start = layout.gripper_pos if layout is not None else (0.2 * cfg.bed.container_x_m, 0.5 * cfg.bed.container_y_m, 0.015)
+            z_tip = start[2] if cfg.bed.gripper_inserted else cfg.bed.container_height_m
+            self.set_gripper([e], (start[0], start[1], z_tip), 0.0)
+            origins, _ = self.finger_frames()
+            for k in range(2):  # the fingers as points along their axes
+                z = np.arange(z_tip + g.finger_radius_m, z_tip + g.finger_length_m, 0.25 * g.finger_radius_m)
+                axis = np.stack([np.full_like(z, origins[e, k, 0]), np.full_like(z, origins[e, k, 1]), z], axis=1)
+                blocked.append((axis, cfg.bed.bead_radius_m + g.finger_radius_m + cfg.bed.lattice_gap_m))
+
+        def exclude(points):
+            mask = np.zeros(len(points), dtype=bool)
+            for centres, dist in blocked:
+                mask |= near_points(points, centres, dist)
+            return mask
+
+        x = lattice_positions(cfg.bed, rng, exclude if blocked else None)
+        zeros = np.zeros((self.num_beads, 3))
+        self._engine.set_env(e, x, zeros, zeros)
+
+    def _snapshot(self) -> dict[str, np.ndarray]:
+        """Every env's full state (beads, contact history, object, gripper) with a leading env axis."""
+        eng = self._engine
+        snap = dict(eng.state())
+        snap.update(eng.history())
+        if self._shapes:
+            snap["object_index"] = np.array([self.config.objects.shapes.index(n) for n in self.object_names])
+            snap.update({"obj_" + k: v for k, v in eng.object_state().items() if k != "L"})
+            snap.update(eng.object_history())
+        if self.config.gripper.enabled:
+            st = eng.gripper_state()
+            snap.update(gr_pos=st["pos"], gr_yaw=st["yaw"], gr_open=st["opening"])
+        return snap
+
+    def _restore(self, e: int, bed: dict) -> None:
+        if "object_index" in bed:
+            name = self.config.objects.shapes[int(bed["object_index"])]
+            self.set_object([e], name, bed["obj_x"], bed["obj_q"], bed["obj_v"], bed["obj_w"])
+        self._engine.set_env(e, bed["x"], bed["v"], bed["w"], history=bed)
+        if "object_index" in bed:
+            self._engine.set_object_history(e, bed)
+        if "gr_pos" in bed:
+            self.set_gripper([e], bed["gr_pos"], float(bed["gr_yaw"]), float(bed["gr_open"]))
 
     def set_beads(self, env_ids, positions, velocities=None, angular_velocities=None) -> None:
         """Place beads by hand: arrays (len(env_ids), N, 3) or (N, 3) for all listed envs, SI.
@@ -254,7 +315,7 @@ class Scene:
         yaw = float(_finite_vec("yaw", [yaw], 1)[0])
         opening = g.max_opening_m if opening is None else float(_finite_vec("opening", [opening], 1)[0])
         lo = 2 * g.finger_radius_m
-        if not lo <= opening <= g.max_opening_m:
+        if not lo - 1e-6 <= opening <= g.max_opening_m + 1e-6:  # float32 round trip of a banked value
             raise ConfigError(f"opening = {opening:g} m is out of range: allowed [{lo:g}, {g.max_opening_m:g}] m")
         for e in self._env_ids(env_ids):
             self._engine.set_gripper(int(e), pos, yaw, opening)

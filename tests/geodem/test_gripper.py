@@ -1,0 +1,84 @@
+"""The two-finger gripper on a table: pushing moves the object and the tactile force opposes the push;
+a scripted grasp lifts the cube; bad commands give clear errors."""
+
+import numpy as np
+import pytest
+
+import geodem
+from geodem import BedConfig, ConfigError, SceneConfig, SimConfig
+from geodem.config import GripperConfig, ObjectConfig
+
+
+@pytest.fixture(scope="module")
+def table():
+    cfg = SceneConfig(bed=BedConfig(count=0, container_x_m=0.4, container_y_m=0.4),
+                      objects=ObjectConfig(shapes=("cube",)), gripper=GripperConfig(enabled=True),
+                      sim=SimConfig(num_envs=1))
+    return geodem.Scene(cfg)
+
+
+def _place_cube(scene):
+    scene.set_gripper(None, (0.2, 0.2, 0.3))  # out of the way
+    scene.set_object([0], "cube", (0.2, 0.2, 0.5))
+    centres, radius = scene.clump_spheres(0)
+    z = 0.5 - (centres[:, 2].min() - radius)
+    scene.set_object(None, "cube", (0.2, 0.2, z))
+    scene.step(1000)
+    return scene.object_state()["x"][0].copy()
+
+
+def _world(scene, vec_finger, k):
+    _, axes = scene.finger_frames()
+    return axes[0, k].T @ vec_finger
+
+
+def test_push_moves_the_object_and_the_force_opposes_the_push(table):
+    x0 = _place_cube(table)
+    # left finger (at +y) lined up with the cube, 6 cm behind it, tip 5 mm above the table
+    table.set_gripper(None, (x0[0] - 0.06, x0[1] - 0.0715, 0.005), yaw=0.0)
+    n = table.move_gripper(None, (0.08, 0.0, 0.0))
+    table.step(n - 50)
+    tac = table.tactile()
+    f_world = _world(table, tac["net"][0, 0], 0)
+    x1 = table.object_state()["x"][0]
+    assert x1[0] - x0[0] > 0.01  # pushed along +x
+    assert abs(x1[1] - x0[1]) < 0.01
+    assert f_world[0] < -0.2  # the finger feels the object push back along −x
+    assert abs(f_world[0]) > 2 * np.hypot(f_world[1], f_world[2]) * 0.5
+    assert tac["count"][0, 0] >= 1 and tac["count"][0, 1] == 0
+    # the contact point is on the finger's surface, facing the push (world +x side of the finger)
+    origins, axes = table.finger_frames()
+    p_world = origins[0, 0] + axes[0, 0].T @ tac["point"][0, 0]
+    assert p_world[0] > origins[0, 0][0] + 0.01
+
+
+def test_scripted_grasp_lifts_the_cube(table):
+    x0 = _place_cube(table)
+    table.set_gripper(None, (x0[0], x0[1], 0.10), yaw=0.0)
+    table.run_gripper(table.move_gripper(None, (0.0, 0.0, -0.095)) + 1)
+    table.close_gripper(None)
+    table.run_gripper(20000)
+    opening = table.gripper_state()["opening"][0]
+    assert opening < 0.05 + 2 * 0.014 and opening > 0.05 + 2 * 0.014 - 0.004  # stopped on the cube
+    table.run_gripper(table.move_gripper(None, (0.0, 0.0, 0.15)) + 1)
+    x1 = table.object_state()["x"][0]
+    assert x1[2] - x0[2] > 0.08
+    assert np.hypot(x1[0] - x0[0], x1[1] - x0[1]) < 0.01  # still between the fingers
+    # both fingers squeeze it (−x in each finger's frame) and together carry its weight
+    net = table.tactile()["net"][0]
+    assert (net[:, 0] < -1.0).all()
+    lift = -sum(_world(table, net[k], k)[2] for k in range(2))
+    assert lift == pytest.approx(0.10 * 9.81, rel=0.1)
+
+
+def test_bad_gripper_commands(table):
+    with pytest.raises(ConfigError, match="displacement"):
+        table.move_gripper(None, (np.nan, 0.0, 0.0))
+    with pytest.raises(ConfigError, match="speed"):
+        table.move_gripper(None, (0.01, 0.0, 0.0), speed=-1.0)
+    with pytest.raises(ConfigError, match="opening"):
+        table.set_gripper(None, (0.2, 0.2, 0.1), opening=0.5)
+    with pytest.raises(ConfigError, match="position"):
+        table.set_gripper(None, (0.2, 0.2))
+    with pytest.raises(ConfigError, match="object"):
+        table.set_object(None, "banana", (0.2, 0.2, 0.1))
