@@ -10,6 +10,7 @@ floor, kinetic energy at the end, escaped beads (all envs).
   python benchmarks/steps_per_sec.py --scene settle-4000 --threads 2 --json
   python benchmarks/steps_per_sec.py --series                 # num_envs 1/4/16 × 4000 beads
   python benchmarks/steps_per_sec.py --anchor liggghts        # LIGGGHTS in the same run, ratio
+  python benchmarks/steps_per_sec.py --scene gripper-4000 --vs-bed   # object + moving gripper vs bed only
 """
 
 from __future__ import annotations
@@ -30,6 +31,9 @@ import numpy as np
 SCENES = {  # name: (Lx, Ly, lattice)
     "settle-4000": (0.30, 0.30, (20, 20, 10)),
     "settle-16000": (0.60, 0.30, (40, 20, 20)),
+    # settle-4000's bed with a buried cube and the gripper inserted at working depth; the gripper
+    # moves forward at 0.1 m/s through the bed during the timed phase
+    "gripper-4000": (0.30, 0.30, (20, 20, 10)),
 }
 R = 0.007
 SETTLE_STEPS = 5000
@@ -39,11 +43,14 @@ ANCHORS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "
 
 def scene_config(name: str, num_envs: int):
     import geodem
+    from geodem.config import GripperConfig, ObjectConfig
 
     lx, ly, lattice = SCENES[name]
+    gripper = name.startswith("gripper")
     bed = geodem.BedConfig(bead_radius_m=R, count=int(np.prod(lattice)), container_x_m=lx, container_y_m=ly,
-                           container_height_m=0.40, lattice=lattice)
-    return geodem.SceneConfig(bed=bed, sim=geodem.SimConfig(dt_s=1e-4, num_envs=num_envs))
+                           container_height_m=0.40, lattice=None if gripper else lattice, gripper_inserted=gripper)
+    extra = dict(objects=ObjectConfig(shapes=("cube",)), gripper=GripperConfig(enabled=True)) if gripper else {}
+    return geodem.SceneConfig(bed=bed, sim=geodem.SimConfig(dt_s=1e-4, num_envs=num_envs), **extra)
 
 
 def bed_figures(x: np.ndarray, lx: float, ly: float) -> dict:
@@ -67,10 +74,16 @@ def run_geodem(name: str, num_envs: int, repeats: int, progress: bool) -> dict:
     scene = geodem.Scene(cfg)
     start = lattice_positions(cfg.bed, np.random.default_rng(12345))
     best = None
+    gripper = cfg.gripper.enabled
     for rep in range(repeats):
-        scene.set_beads(None, start)
+        if gripper:
+            scene.reset()  # episode layout: cube ahead of a finger, the beads' lattice around them
+        else:
+            scene.set_beads(None, start)
         t0 = time.perf_counter()
         scene.step(SETTLE_STEPS)
+        if gripper:
+            scene.move_gripper(None, (0.1 * TIMED_STEPS * cfg.sim.dt_s, 0.0, 0.0), speed=0.1)
         t1 = time.perf_counter()
         scene.step(TIMED_STEPS)
         t2 = time.perf_counter()
@@ -135,6 +148,7 @@ def main(argv=None) -> None:
     ap.add_argument("--series", action="store_true", help="batched series: num_envs 1, 4, 16 × settle-4000")
     ap.add_argument("--anchor", choices=["liggghts"], default=None,
                     help="also run LIGGGHTS (ranks = threads) in this run and print the ratio")
+    ap.add_argument("--vs-bed", action="store_true", help="also run settle-4000 and print the ratio to it")
     ap.add_argument("--json", action="store_true", help="print the result as one JSON line (the last line)")
     args = ap.parse_args(argv)
     if args.num_envs < 1 or args.repeats < 1 or (args.threads is not None and args.threads < 1):
@@ -152,7 +166,13 @@ def main(argv=None) -> None:
             r["efficiency_vs_1_env"] = r["particle_steps_per_s"] / base
     else:
         results.append(run_geodem(args.scene, args.num_envs, args.repeats, not args.json))
+    if args.vs_bed:
+        bed = run_geodem("settle-4000", args.num_envs, args.repeats, not args.json)
+        results[0]["bed_only_particle_steps_per_s"] = bed["particle_steps_per_s"]
+        results[0]["ratio_vs_bed_only"] = results[0]["particle_steps_per_s"] / bed["particle_steps_per_s"]
     if args.anchor == "liggghts":
+        if args.scene == "gripper-4000":
+            ap.error("--anchor liggghts compares the bed-only scenes; use --vs-bed for gripper-4000")
         lig = run_liggghts(args.scene if not args.series else "settle-4000", info.threads, max(args.repeats, 1))
         results[0]["liggghts_particle_steps_per_s"] = lig["particle_steps_per_s"]
         results[0]["ratio_vs_liggghts"] = results[0]["particle_steps_per_s"] / lig["particle_steps_per_s"]
@@ -160,6 +180,7 @@ def main(argv=None) -> None:
         if not args.json:
             extra = f"  ×{r['ratio_vs_liggghts']:.2f} LIGGGHTS ({r['liggghts_particle_steps_per_s']:.3g})" if "ratio_vs_liggghts" in r else ""
             eff = f"  eff {r['efficiency_vs_1_env']:.2f}" if "efficiency_vs_1_env" in r else ""
+            eff += f"  ×{r['ratio_vs_bed_only']:.2f} of bed-only" if "ratio_vs_bed_only" in r else ""
             print(f"{r['scene']} envs={r['num_envs']} threads={r['threads']} {r['arch']}: "
                   f"{r['particle_steps_per_s']:.3g} particle-steps/s{eff}{extra} | top {r['bed_top_m']:.4f} m, "
                   f"phi {r['solid_fraction']:.3f}, KE {r['kinetic_energy_j']:.2g} J, escaped {r['escaped']}")

@@ -116,8 +116,8 @@ class ObjectConfig:
     apart. An empty ``shapes`` means no object."""
 
     shapes: tuple[str, ...] = ()
-    sphere_radius_m: float = 0.004
-    spacing_m: float = 0.004
+    sphere_radius_m: float = 0.005  # surface bumps ≈ 0.7 mm; a 7 mm bead cannot slip between spheres
+    spacing_m: float = 0.005
     material: MaterialConfig = field(default_factory=MaterialConfig)  # E and ν of the object's surface
     max_neighbors: int = 16  # bead list slots per clump sphere
     bead_slots: int = 48  # extra list slots per bead for nearby clump spheres

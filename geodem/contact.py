@@ -20,7 +20,7 @@ import taichi as ti
 
 from .config import MaterialConfig
 
-__all__ = ["PairLaw", "pair_law", "hertz_mindlin"]
+__all__ = ["PairLaw", "pair_law", "hertz_mindlin", "clear_history"]
 
 
 @dataclass(frozen=True)
@@ -85,3 +85,12 @@ def hertz_mindlin(n, delta, v_rel, w_rel, shear, arm, dt: ti.template(), law: ti
             tr -= tr.dot(n) * n
             torque -= tr
     return force, torque, s
+
+
+@ti.func
+def clear_history(hist: ti.template(), e, i, k):
+    """Reset the tangential history ``hist[e, i, k]`` of a contact that is open; written only when
+    it is not already zero (a read is much cheaper than a store on every substep)."""
+    s = hist[e, i, k]
+    if s[0] != 0.0 or s[1] != 0.0 or s[2] != 0.0:
+        hist[e, i, k] = ti.Vector([0.0, 0.0, 0.0])

@@ -26,7 +26,7 @@ from .kernels.dynamics import ERR_OVERLAP, ERR_SPEED, advance_bead, advance_clum
 from .kernels.grid import ERR_LIST_OVERFLOW, build_grid_env, build_list_bead, build_list_clump
 from .kernels.gripper import read_tactile, update_gripper
 from .kernels.guards import report_guard
-from .kernels.rigid import integrate_object, quat_rotate, quat_rotate_inv
+from .kernels.rigid import integrate_object, quat_rotate, quat_rotate_inv, update_clump_sphere
 
 __all__ = ["BeadEngine"]
 
@@ -152,6 +152,7 @@ class BeadEngine:
             self._alloc_gripper(E, N, S)
         # Rebuild flags, guards and the barrier
         self.need_rebuild = ti.field(ti.i32, shape=E)
+        self.rebuilds = ti.field(ti.i32, shape=E)  # list rebuilds so far (diagnostic)
         self.building = ti.field(ti.i32, shape=E)
         self.n_need = ti.field(ti.i32, shape=())
         self.err_code = ti.field(ti.i32, shape=())
@@ -188,6 +189,8 @@ class BeadEngine:
         self.cl_plane_shear = ti.field(vec, shape=(E, S, n_planes))
         self.cl_finger_shear = ti.field(vec, shape=(E, S, 2))
         self.cl_x_ref = ti.field(vec, shape=(E, S))
+        self.cl_pos = ti.field(vec, shape=(E, S))  # world centre at the current substep, m
+        self.cl_vel = ti.field(vec, shape=(E, S))  # its velocity, m/s
         self.cl_force = ti.field(vec, shape=(E, S))  # N, on the sphere
         self.cl_torque = ti.field(vec, shape=(E, S))  # N m, about the object's centre of mass
         self.cl_finger_force = ti.field(vec, shape=(E, S, 2))  # N, exerted on each finger
@@ -240,11 +243,17 @@ class BeadEngine:
             for s in range(n_sub):
                 rebuild = self.n_need[None] > 0
                 stop = self.err_code[None] != 0
+                par = (cur + s) % 2
+                if ti.static(self.has_object):
+                    if not stop:
+                        for flat in range(lo, hi):
+                            j = flat % per_env
+                            if j >= self.n_beads:
+                                update_clump_sphere(self, flat // per_env, j - self.n_beads, par)
                 k += 1
                 self._barrier(k)
                 if stop:
                     break
-                par = (cur + s) % 2
                 if rebuild:
                     for e in range(self.n_envs):
                         if e % self.workers == w:
@@ -262,8 +271,9 @@ class BeadEngine:
                             self._list_item(e, flat % per_env, par)
                     k += 1
                     self._barrier(k)
+                record = s == n_sub - 1
                 for flat in range(lo, hi):
-                    self._advance_item(flat // per_env, flat % per_env, par)
+                    self._advance_item(flat // per_env, flat % per_env, par, record)
                 k += 1
                 self._barrier(k)
                 if ti.static(self.has_object or self.has_gripper):
@@ -285,12 +295,12 @@ class BeadEngine:
                 build_list_clump(self, e, j - self.n_beads, par)
 
     @ti.func
-    def _advance_item(self, e, j, par):
+    def _advance_item(self, e, j, par, record):
         if j < self.n_beads:
-            advance_bead(self, e, j, par)
+            advance_bead(self, e, j, par, record)
         else:
             if ti.static(self.has_object):
-                advance_clump(self, e, j - self.n_beads, par)
+                advance_clump(self, e, j - self.n_beads, par, record)
 
     @ti.func
     def _advance_body(self, e, par):
@@ -309,6 +319,12 @@ class BeadEngine:
             self.steps_done[None] += 1
 
     @ti.kernel
+    def _phase_clumps(self, par: ti.i32):
+        for e, s in ti.ndrange(self.n_envs, self.n_clump_items):
+            if not self.stop[None]:
+                update_clump_sphere(self, e, s, par)
+
+    @ti.kernel
     def _phase_grid(self, par: ti.i32):
         for e in range(self.n_envs):
             if not self.stop[None]:
@@ -324,10 +340,10 @@ class BeadEngine:
                 self._list_item(e, j, par)
 
     @ti.kernel
-    def _phase_forces(self, par: ti.i32):
+    def _phase_forces(self, par: ti.i32, record: ti.i32):
         for e, j in ti.ndrange(self.n_envs, self.n_beads + self.n_clump_items):
             if not self.stop[None]:
-                self._advance_item(e, j, par)
+                self._advance_item(e, j, par, record)
 
     @ti.kernel
     def _phase_bodies(self, par: ti.i32):
@@ -356,9 +372,11 @@ class BeadEngine:
             for s in range(n_sub):
                 par = (self.cur + s) % 2
                 self._phase_begin()
+                if self.has_object:
+                    self._phase_clumps(par)
                 self._phase_grid(par)
                 self._phase_lists(par)
-                self._phase_forces(par)
+                self._phase_forces(par, int(s == n_sub - 1))
                 if self.has_object or self.has_gripper:
                     self._phase_bodies(par)
             done = int(self.steps_done[None])

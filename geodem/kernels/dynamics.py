@@ -8,7 +8,7 @@ v ← v + (F/m + g) dt, ω ← ω + τ/I dt, x ← x + v dt.
 
 import taichi as ti
 
-from ..contact import hertz_mindlin
+from ..contact import clear_history, hertz_mindlin
 from .gripper import finger_contact
 from .guards import report_guard
 from .rigid import clump_forces, clump_world
@@ -26,8 +26,9 @@ def _flag_rebuild(st: ti.template(), e):
 
 
 @ti.func
-def advance_bead(st: ti.template(), e, i, par):
-    """Sum the contact forces on bead i of env e at buffer ``par`` and integrate it into ``1 - par``."""
+def advance_bead(st: ti.template(), e, i, par, record):
+    """Sum the contact forces on bead i of env e at buffer ``par`` and integrate it into ``1 - par``.
+    With ``record`` (the last substep of a step) its finger contacts are kept for the tactile readout."""
     r = st.radius
     xi = st.x[par, e, i]
     vi = st.v[par, e, i]
@@ -55,7 +56,7 @@ def advance_bead(st: ti.template(), e, i, par):
                 torque += t
                 max_delta = ti.max(max_delta, delta)
             else:
-                st.shear[e, i, k] = ti.Vector([0.0, 0.0, 0.0])
+                clear_history(st.shear, e, i, k)
         else:
             if ti.static(st.has_object):
                 p, vp, _ = clump_world(st, e, j - st.n_beads, par)
@@ -73,7 +74,7 @@ def advance_bead(st: ti.template(), e, i, par):
                     torque += t
                     max_delta = ti.max(max_delta, delta)
                 else:
-                    st.shear[e, i, k] = ti.Vector([0.0, 0.0, 0.0])
+                    clear_history(st.shear, e, i, k)
     for p in ti.static(range(len(st.planes))):
         normal = ti.Vector(st.planes[p][0])  # inward unit normal
         gap = xi.dot(normal) - st.planes[p][1]
@@ -87,12 +88,16 @@ def advance_bead(st: ti.template(), e, i, par):
             torque += t
             max_delta = ti.max(max_delta, delta)
         else:
-            st.wall_shear[e, i, p] = ti.Vector([0.0, 0.0, 0.0])
+            clear_history(st.wall_shear, e, i, p)
     if ti.static(st.has_gripper):
         for fi in ti.static(range(2)):
             f, t, point, delta = finger_contact(st, e, fi, xi, vi, wi, r, st.bead_finger_shear, i, st.law_bf)
-            st.bf_force[e, i, fi] = -f
-            st.bf_point[e, i, fi] = point
+            if record:
+                if delta > 0.0:
+                    st.bf_force[e, i, fi] = -f
+                    st.bf_point[e, i, fi] = point
+                else:
+                    clear_history(st.bf_force, e, i, fi)
             force += f
             torque += t
             max_delta = ti.max(max_delta, delta)
@@ -115,10 +120,10 @@ def advance_bead(st: ti.template(), e, i, par):
 
 
 @ti.func
-def advance_clump(st: ti.template(), e, s, par):
+def advance_clump(st: ti.template(), e, s, par, record):
     """Forces on clump sphere s of env e's object (the object integrates after all spheres)."""
     if s < st.clump_count[e]:
-        p, overlap_frac = clump_forces(st, e, s, par)
+        p, overlap_frac = clump_forces(st, e, s, par, record)
         if overlap_frac > st.max_overlap_fraction:
             report_guard(st, ERR_OVERLAP, e, st.n_beads + s, overlap_frac * st.clump_radius)
         # The object moves between list builds as beads do: the same skin rule applies.

@@ -51,6 +51,7 @@ def _n_items(st: ti.template(), e):
 def build_grid_env(st: ti.template(), e, par):
     """Counting sort of env e's items into cells (one thread; ascending item index within a cell)."""
     n = _n_items(st, e)
+    st.rebuilds[e] += 1
     for c in range(st.n_cells + 1):
         st.cell_start[e, c] = 0
     for j in range(n):

@@ -9,7 +9,7 @@ the finger axis towards the tip, x along the closing axis towards the other fing
 
 import taichi as ti
 
-from ..contact import hertz_mindlin
+from ..contact import clear_history, hertz_mindlin
 
 __all__ = ["finger_axes", "finger_segment", "finger_contact", "update_gripper", "read_tactile"]
 
@@ -58,7 +58,7 @@ def finger_contact(st: ti.template(), e, fi: ti.template(), p, vp, wp, radius, s
         force, torque, s = hertz_mindlin(n, delta, v_rel, wp - w_g, shear[e, idx, fi], radius, st.dt, law)
         shear[e, idx, fi] = s
     else:
-        shear[e, idx, fi] = ti.Vector([0.0, 0.0, 0.0])
+        clear_history(shear, e, idx, fi)
         delta = 0.0
     return force, torque, point, delta
 

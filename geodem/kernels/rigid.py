@@ -9,10 +9,10 @@ momentum to round-off; the orientation advances by the exact rotation exp(½ ω 
 
 import taichi as ti
 
-from ..contact import hertz_mindlin
+from ..contact import clear_history, hertz_mindlin
 from .gripper import finger_contact
 
-__all__ = ["quat_rotate", "quat_rotate_inv", "quat_mul", "clump_world", "clump_forces", "integrate_object"]
+__all__ = ["quat_rotate", "quat_rotate_inv", "quat_mul", "update_clump_sphere", "clump_world", "clump_forces", "integrate_object"]
 
 
 @ti.func
@@ -43,15 +43,24 @@ def quat_rotate_inv(q, v):
 
 
 @ti.func
-def clump_world(st: ti.template(), e, s, par):
-    """World position and velocity of clump sphere s of env e's object at buffer ``par``."""
-    q = st.obj_q[par, e]
-    arm = quat_rotate(q, st.clump_local[e, s])
-    return st.obj_x[par, e] + arm, st.obj_v[par, e] + st.obj_w[par, e].cross(arm), arm
+def update_clump_sphere(st: ti.template(), e, s, par):
+    """Store the world position and velocity of clump sphere s from the object state at ``par``
+    (done once per substep, before any force is computed)."""
+    if s < st.clump_count[e]:
+        arm = quat_rotate(st.obj_q[par, e], st.clump_local[e, s])
+        st.cl_pos[e, s] = st.obj_x[par, e] + arm
+        st.cl_vel[e, s] = st.obj_v[par, e] + st.obj_w[par, e].cross(arm)
 
 
 @ti.func
-def clump_forces(st: ti.template(), e, s, par):
+def clump_world(st: ti.template(), e, s, par):
+    """World position, velocity and lever arm (from the centre of mass) of clump sphere s."""
+    p = st.cl_pos[e, s]
+    return p, st.cl_vel[e, s], p - st.obj_x[par, e]
+
+
+@ti.func
+def clump_forces(st: ti.template(), e, s, par, record):
     """Forces on clump sphere s from beads, walls and fingers; stores its force and torque about
     the centre of mass, and the force it exerts on each finger (for the tactile readout)."""
     rc = st.clump_radius
@@ -78,7 +87,7 @@ def clump_forces(st: ti.template(), e, s, par):
             torque += t
             max_delta = ti.max(max_delta, delta / r)
         else:
-            st.cl_shear[e, s, k] = ti.Vector([0.0, 0.0, 0.0])
+            clear_history(st.cl_shear, e, s, k)
     for pl in ti.static(range(len(st.planes))):
         normal = ti.Vector(st.planes[pl][0])
         gap = p.dot(normal) - st.planes[pl][1]
@@ -92,12 +101,13 @@ def clump_forces(st: ti.template(), e, s, par):
             torque += t
             max_delta = ti.max(max_delta, delta / rc)
         else:
-            st.cl_plane_shear[e, s, pl] = ti.Vector([0.0, 0.0, 0.0])
+            clear_history(st.cl_plane_shear, e, s, pl)
     if ti.static(st.has_gripper):
         for fi in ti.static(range(2)):
             f, t, point, delta = finger_contact(st, e, fi, p, vp, wo, rc, st.cl_finger_shear, s, st.law_of)
-            st.cl_finger_force[e, s, fi] = -f
-            st.cl_finger_point[e, s, fi] = point
+            st.cl_finger_force[e, s, fi] = -f  # every substep: the closing controller reads it
+            if record:
+                st.cl_finger_point[e, s, fi] = point
             force += f
             torque += t
             max_delta = ti.max(max_delta, delta / rc)
