@@ -87,7 +87,9 @@ class SimConfig:
     max_neighbors: int = 24  # Verlet list / contact history slots per bead
     bead_rotation: bool = True  # False locks bead spins (a sphere that cannot roll)
     max_speed_m_s: float = 20.0  # guard: a bead faster than this stops the run
-    max_overlap_fraction: float = 0.3  # guard: overlap above this fraction of r stops the run
+    # guard: overlap above this fraction of r stops the run (a kinematic finger pressing 20–40 N
+    # through one softened bead reaches 0.3–0.45 r, which is still a valid contact)
+    max_overlap_fraction: float = 0.5
 
 
 @dataclass(frozen=True)

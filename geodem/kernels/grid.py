@@ -105,14 +105,20 @@ def _gather(st: ti.template(), e, self_j, pos, par, nbr: ti.template(), row, cap
 @ti.func
 def _carry_history(nbr: ti.template(), count: ti.template(), shear: ti.template(), old_nbr: ti.template(),
                    old_shear: ti.template(), e, row, cnt, n_old):
+    """New list of ``row`` has ``cnt`` entries: give each the history it had in the old list.
+
+    Only contacts that were closed carry history (non-zero), so the search runs over those few.
+    """
     count[e, row] = cnt
     for k in range(cnt):
-        j = nbr[e, row, k]
-        kept = ti.Vector([0.0, 0.0, 0.0])
-        for m in range(n_old):
-            if old_nbr[e, row, m] == j:
-                kept = old_shear[e, row, m]
-        shear[e, row, k] = kept
+        shear[e, row, k] = ti.Vector([0.0, 0.0, 0.0])
+    for m in range(n_old):
+        s = old_shear[e, row, m]
+        if s[0] != 0.0 or s[1] != 0.0 or s[2] != 0.0:
+            j = old_nbr[e, row, m]
+            for k in range(cnt):
+                if nbr[e, row, k] == j:
+                    shear[e, row, k] = s
 
 
 @ti.func

@@ -188,16 +188,16 @@ def test_neighbor_list_overflow(guarded):
 
 def test_deep_overlap_between_beads(guarded):
     x = _spread()
-    x[1] = x[0] + [2 * 0.007 - 0.5 * 0.007, 0.0, 0.0]  # overlap 0.5 r > 0.3 r
+    x[1] = x[0] + [2 * 0.007 - 0.7 * 0.007, 0.0, 0.0]  # overlap 0.7 r > 0.5 r
     guarded.set_beads([0], _spread())
     guarded.set_beads([1], x)
-    with pytest.raises(SimulationError, match=r"bead 0 of env 1 overlaps .*sim\.max_overlap_fraction.*largest overlap 0\.0035"):
+    with pytest.raises(SimulationError, match=r"bead 0 of env 1 overlaps .*sim\.max_overlap_fraction.*largest overlap 0\.0049"):
         guarded.step(10)
 
 
 def test_deep_overlap_with_the_floor(guarded):
     x = _spread()
-    x[5, 2] = 0.5 * 0.007  # half the radius below the floor
+    x[5, 2] = 0.3 * 0.007  # 0.7 r into the floor
     guarded.set_beads(None, x)
     with pytest.raises(SimulationError, match=r"bead 5 of env 0 overlaps .*sim\.max_overlap_fraction"):
         guarded.step(1)

@@ -1,0 +1,45 @@
+"""Force-threshold calibration: an object-free drag along another trajectory stays below the
+calibrated threshold on ≥ 95 % of action steps, while pushing a buried object exceeds it."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import geodem
+from geodem.calibrate import CALIBRATION_TRAJECTORY, calibrate, calibration_scene_config, drag
+from geodem.config import GripperConfig, ObjectConfig
+
+# A smaller bed than PHYSICS.md's (1500 beads, ~6 cm deep) keeps the test fast; the finger still
+# works 15 mm above the floor, fully submerged.
+SMALL_BED = geodem.BedConfig(count=1500, container_x_m=0.26, container_y_m=0.26, settle_time_s=0.6)
+OTHER_TRAJECTORY = ((1, 0, 0),) * 4 + ((0, -1, 0),) * 2 + ((0, 0, -15),) * 2 + ((-1, 1, 0),) * 2 + ((1, 0, 0),) * 3
+
+
+@pytest.fixture(scope="module")
+def calibration():
+    return calibrate(seed=0, bed=SMALL_BED, progress=False)
+
+
+def test_calibration_reports_the_next_integer(calibration):
+    assert calibration["threshold_n"] == int(np.floor(calibration["max_force_n"])) + 1
+    assert 0.2 < calibration["max_force_n"] < 20.0  # the drag touched beads, and gently
+    assert len(calibration["forces_n"]) == len(CALIBRATION_TRAJECTORY)
+    assert calibration["n_beads"] == 1500
+
+
+def test_object_free_drag_stays_below_threshold(calibration):
+    scene = geodem.Scene(calibration_scene_config(0, SMALL_BED), progress=False)  # the same banked bed
+    forces = drag(scene, OTHER_TRAJECTORY)
+    assert (forces > 0).mean() > 0.5  # the fingers do feel the beads
+    assert (forces < calibration["threshold_n"]).mean() >= 0.95
+
+
+def test_pushing_a_buried_object_exceeds_threshold(calibration):
+    cfg = replace(calibration_scene_config(0, SMALL_BED), objects=ObjectConfig(shapes=("cube",)),
+                  bed=replace(SMALL_BED, initial="settled", bank_size=1, gripper_inserted=True))
+    scene = geodem.Scene(cfg, progress=False)
+    x0 = scene.object_state()["x"][0].copy()
+    forces = drag(scene, ((1, 0, 0),) * 12)
+    assert forces.max() > calibration["threshold_n"]
+    assert np.linalg.norm(scene.object_state()["x"][0] - x0) > 0.01  # and the push moved it
