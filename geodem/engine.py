@@ -200,6 +200,7 @@ class BeadEngine:
         vec = ti.types.vector(3, ti.f32)
         self.gr_pos = ti.field(vec, shape=E)  # (x, y, z_tip), m
         self.gr_yaw = ti.field(ti.f32, shape=E)  # rad
+        self.gr_axes = ti.field(vec, shape=E)  # closing (y) axis of the gripper in the world, from gr_yaw
         self.gr_open = ti.field(ti.f32, shape=E)  # finger-centre distance, m
         self.gr_vel = ti.field(vec, shape=E)  # m/s
         self.gr_yaw_rate = ti.field(ti.f32, shape=E)  # rad/s
@@ -575,6 +576,7 @@ class BeadEngine:
         """Place env e's gripper (tip-level centre pos (m), yaw (rad), opening (m)) at rest."""
         self.gr_pos[e] = _vec(pos)
         self.gr_yaw[e] = float(yaw)
+        self.gr_axes[e] = _vec((-math.sin(yaw), math.cos(yaw), 0.0))
         self.gr_open[e] = float(opening)
         self.gr_vel[e] = _vec((0, 0, 0))
         self.gr_yaw_rate[e] = 0.0

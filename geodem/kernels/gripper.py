@@ -11,14 +11,21 @@ import taichi as ti
 
 from ..contact import clear_history, hertz_mindlin
 
-__all__ = ["finger_axes", "finger_segment", "finger_contact", "update_gripper", "read_tactile"]
+__all__ = ["finger_axes", "set_axes", "finger_segment", "finger_contact", "update_gripper", "read_tactile"]
 
 
 @ti.func
 def finger_axes(st: ti.template(), e):
-    """Gripper forward (x) and closing (y) axes in the world, from its yaw."""
+    """Gripper forward (x) and closing (y) axes in the world (kept in ``gr_axes`` as the yaw
+    changes, so that no bead evaluates a trigonometric function)."""
+    a = st.gr_axes[e]
+    return ti.Vector([a[1], -a[0], 0.0]), a
+
+
+@ti.func
+def set_axes(st: ti.template(), e):
     yaw = st.gr_yaw[e]
-    return ti.Vector([ti.cos(yaw), ti.sin(yaw), 0.0]), ti.Vector([-ti.sin(yaw), ti.cos(yaw), 0.0])
+    st.gr_axes[e] = ti.Vector([-ti.sin(yaw), ti.cos(yaw), 0.0])
 
 
 @ti.func
@@ -74,6 +81,7 @@ def update_gripper(st: ti.template(), e):
     if st.gr_steps_left[e] > 0:
         st.gr_pos[e] += st.gr_vel[e] * st.dt
         st.gr_yaw[e] += st.gr_yaw_rate[e] * st.dt
+        set_axes(st, e)
         st.gr_steps_left[e] -= 1
         if st.gr_steps_left[e] == 0:
             st.gr_vel[e] = ti.Vector([0.0, 0.0, 0.0])
