@@ -10,9 +10,11 @@ import geodem
 from geodem.calibrate import CALIBRATION_TRAJECTORY, calibrate, calibration_scene_config, drag
 from geodem.config import GripperConfig, ObjectConfig
 
-# A smaller bed than PHYSICS.md's (1500 beads, ~6 cm deep) keeps the test fast; the finger still
-# works 15 mm above the floor, fully submerged.
-SMALL_BED = geodem.BedConfig(count=1500, container_x_m=0.26, container_y_m=0.26, settle_time_s=0.6)
+# A shallower bed than PHYSICS.md's (2200 beads in the same 0.32 m box, ~6.5 cm deep) keeps the test
+# fast; the fingers still work 15 mm above the floor, fully submerged, and the drag keeps them as
+# far from the walls as on the default bed (a bead squeezed between a finger and a wall would read
+# as a pushing contact).
+SMALL_BED = geodem.BedConfig(count=2200, settle_time_s=0.6)
 OTHER_TRAJECTORY = ((1, 0, 0),) * 4 + ((0, -1, 0),) * 2 + ((0, 0, -15),) * 2 + ((-1, 1, 0),) * 2 + ((1, 0, 0),) * 3
 
 
@@ -25,7 +27,7 @@ def test_calibration_reports_the_next_integer(calibration):
     assert calibration["threshold_n"] == int(np.floor(calibration["max_force_n"])) + 1
     assert 0.2 < calibration["max_force_n"] < 20.0  # the drag touched beads, and gently
     assert len(calibration["forces_n"]) == len(CALIBRATION_TRAJECTORY)
-    assert calibration["n_beads"] == 1500
+    assert calibration["n_beads"] == 2200
 
 
 def test_object_free_drag_stays_below_threshold(calibration):
