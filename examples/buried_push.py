@@ -15,6 +15,7 @@ import numpy as np
 
 def run(name: str, beads: int = 4000, seed: int = 0, steps: int = 15, progress: bool = True) -> dict:
     import geodem
+    from geodem.calibrate import drag
     from geodem.config import GripperConfig, ObjectConfig
 
     geodem.init()
@@ -23,13 +24,10 @@ def run(name: str, beads: int = 4000, seed: int = 0, steps: int = 15, progress: 
                              sim=geodem.SimConfig(seed=seed))
     scene = geodem.Scene(cfg, progress=progress)
     x0 = scene.object_state()["x"][0].copy()
-    forces = []
-    for _ in range(steps):  # 1 cm actions straight forward, as the approach does
-        scene.step(scene.move_gripper(None, (0.01, 0.0, 0.0)))
-        forces.append(float(np.linalg.norm(scene.tactile()["force"][0], axis=-1).max()))
+    forces = drag(scene, ((1, 0, 0),) * steps)  # 1 cm actions straight forward, as the approach does
     x1 = scene.object_state()["x"][0]
-    return {"object": name, "max_force_n": max(forces), "object_displacement_m": float(np.linalg.norm(x1 - x0)),
-            "forces_n": [round(f, 3) for f in forces], "n_beads": beads, "bed_index": int(scene.bed_index[0])}
+    return {"object": name, "max_force_n": float(forces.max()), "object_displacement_m": float(np.linalg.norm(x1 - x0)),
+            "forces_n": [round(float(f), 3) for f in forces], "n_beads": beads, "bed_index": int(scene.bed_index[0])}
 
 
 def main(argv=None) -> None:
