@@ -8,7 +8,7 @@ import pytest
 
 import geodem
 from geodem.calibrate import CALIBRATION_TRAJECTORY, calibrate, calibration_scene_config, drag
-from geodem.config import GripperConfig, ObjectConfig
+from geodem.config import ObjectConfig
 
 # A shallower bed than PHYSICS.md's (2200 beads in the same 0.32 m box, ~6.5 cm deep) keeps the test
 # fast; the fingers still work 15 mm above the floor, fully submerged, and the drag keeps them as

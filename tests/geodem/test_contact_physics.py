@@ -182,7 +182,6 @@ def rolling():
     x = np.array([[[0.02, 0.05, z]], [[0.02, 0.05, z]]])
     w = np.array([[[0, 0, 0]], [[0, 2.0 / R, 0]]])
     scene.set_beads([0, 1], x, np.zeros_like(x), w)
-    dt = scene.dt
     t, xs, vs, ws = [], [], [], []
     for _ in range(40):  # 0.4 s sampled every 10 ms
         scene.step(100)

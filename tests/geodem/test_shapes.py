@@ -240,7 +240,7 @@ def test_clump_keeps_thin_parts(name):
 def test_clump_deterministic_cached_and_validated():
     cube = shapes.get("cube")
     a = cube.clump(0.005, 0.005)
-    fresh = shapes._make_shape("cube", shapes._SPEC["cube"][0](), 0.10)
+    fresh = shapes._make_shape("cube", shapes.SPEC["cube"][0](), 0.10)
     np.testing.assert_array_equal(a, fresh.clump(0.005, 0.005))
     a[:] = 0.0  # a copy
     assert np.abs(cube.clump(0.005, 0.005)).max() > 0
