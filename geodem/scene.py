@@ -189,10 +189,10 @@ class Scene:
         shape = (len(ids), self.num_beads, 3)
         arrays = []
         for name, a in (("positions", positions), ("velocities", velocities), ("angular_velocities", angular_velocities)):
-            a = np.zeros(shape) if a is None else np.broadcast_to(np.asarray(a, dtype=np.float64), shape) \
-                if np.asarray(a).shape in ((self.num_beads, 3), shape) else None
-            if a is None:
+            a = np.zeros(shape) if a is None else np.asarray(a, dtype=np.float64)
+            if a.shape not in ((self.num_beads, 3), shape):
                 raise ConfigError(f"{name} must have shape {(self.num_beads, 3)} or {shape}")
+            a = np.broadcast_to(a, shape)
             if not np.isfinite(a).all():
                 raise ConfigError(f"{name} contains NaN or inf: allowed finite values (SI units)")
             arrays.append(a)
