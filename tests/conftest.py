@@ -12,4 +12,6 @@ def geodem_runtime(tmp_path_factory):
     os.environ["GEODEM_CACHE"] = str(tmp_path_factory.mktemp("geodem-cache"))
     import geodem
 
-    return geodem.init(arch="cpu", threads=min(2, os.cpu_count() or 1))
+    # GEODEM_THREADS=1 when another busy process shares the cores (spinning workers need their cores)
+    threads = int(os.environ.get("GEODEM_THREADS", 0)) or min(2, os.cpu_count() or 1)
+    return geodem.init(arch="cpu", threads=threads)
