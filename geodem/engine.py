@@ -162,6 +162,12 @@ class BeadEngine:
         self.stop = ti.field(ti.i32, shape=())
         self.barrier_count = ti.field(ti.i32, shape=())
         self.steps_done = ti.field(ti.i32, shape=())
+        # The envs a run advances (the others keep their state and their time): ids and a mask
+        self.active_ids = ti.field(ti.i32, shape=E)
+        self.active = ti.field(ti.i32, shape=E)
+        self.n_active = E
+        self.active_ids.from_numpy(np.arange(E, dtype=np.int32))
+        self.active.fill(1)
         self.cur = 0  # buffer holding the current state
         self.need_rebuild.fill(1)
         self.n_need[None] = E
@@ -232,11 +238,11 @@ class BeadEngine:
                 break
 
     @ti.kernel
-    def _run_fused(self, n_sub: ti.i32, cur: ti.i32):
+    def _run_fused(self, n_sub: ti.i32, cur: ti.i32, n_act: ti.i32):
         ti.loop_config(block_dim=1)
         for w in range(self.workers):
             per_env = self.n_beads + self.n_clump_items
-            total = self.n_envs * per_env
+            total = n_act * per_env
             lo = w * total // self.workers
             hi = (w + 1) * total // self.workers
             k = 0
@@ -250,14 +256,15 @@ class BeadEngine:
                         for flat in range(lo, hi):
                             j = flat % per_env
                             if j >= self.n_beads:
-                                update_clump_sphere(self, flat // per_env, j - self.n_beads, par)
+                                update_clump_sphere(self, self.active_ids[flat // per_env], j - self.n_beads, par)
                 k += 1
                 self._barrier(k)
                 if stop:
                     break
                 if rebuild:
-                    for e in range(self.n_envs):
-                        if e % self.workers == w:
+                    for a in range(n_act):
+                        if a % self.workers == w:
+                            e = self.active_ids[a]
                             self.building[e] = self.need_rebuild[e]
                             self.need_rebuild[e] = 0
                             if self.building[e]:
@@ -267,20 +274,20 @@ class BeadEngine:
                     k += 1
                     self._barrier(k)
                     for flat in range(lo, hi):
-                        e = flat // per_env
+                        e = self.active_ids[flat // per_env]
                         if self.building[e]:
                             self._list_item(e, flat % per_env, par)
                     k += 1
                     self._barrier(k)
                 record = s == n_sub - 1
                 for flat in range(lo, hi):
-                    self._advance_item(flat // per_env, flat % per_env, par, record)
+                    self._advance_item(self.active_ids[flat // per_env], flat % per_env, par, record)
                 k += 1
                 self._barrier(k)
                 if ti.static(self.has_object or self.has_gripper):
-                    for e in range(self.n_envs):
-                        if e % self.workers == w:
-                            self._advance_body(e, par)
+                    for a in range(n_act):
+                        if a % self.workers == w:
+                            self._advance_body(self.active_ids[a], par)
                     k += 1
                     self._barrier(k)
                 done += 1
@@ -322,13 +329,13 @@ class BeadEngine:
     @ti.kernel
     def _phase_clumps(self, par: ti.i32):
         for e, s in ti.ndrange(self.n_envs, self.n_clump_items):
-            if not self.stop[None]:
+            if not self.stop[None] and self.active[e]:
                 update_clump_sphere(self, e, s, par)
 
     @ti.kernel
     def _phase_grid(self, par: ti.i32):
         for e in range(self.n_envs):
-            if not self.stop[None]:
+            if not self.stop[None] and self.active[e]:
                 self.building[e] = self.need_rebuild[e]
                 self.need_rebuild[e] = 0
                 if self.building[e]:
@@ -337,19 +344,19 @@ class BeadEngine:
     @ti.kernel
     def _phase_lists(self, par: ti.i32):
         for e, j in ti.ndrange(self.n_envs, self.n_beads + self.n_clump_items):
-            if not self.stop[None] and self.building[e]:
+            if not self.stop[None] and self.active[e] and self.building[e]:
                 self._list_item(e, j, par)
 
     @ti.kernel
     def _phase_forces(self, par: ti.i32, record: ti.i32):
         for e, j in ti.ndrange(self.n_envs, self.n_beads + self.n_clump_items):
-            if not self.stop[None]:
+            if not self.stop[None] and self.active[e]:
                 self._advance_item(e, j, par, record)
 
     @ti.kernel
     def _phase_bodies(self, par: ti.i32):
         for e in range(self.n_envs):
-            if not self.stop[None]:
+            if not self.stop[None] and self.active[e]:
                 self._advance_body(e, par)
 
     @ti.kernel
@@ -359,14 +366,20 @@ class BeadEngine:
             read_tactile(self, e, 1)
 
     # ----------------------------------------------------------------------------------------------
-    def run(self, n_sub: int) -> int:
-        """Advance every env by up to ``n_sub`` substeps and return how many ran: a tripped guard
-        stops the run after the substep that tripped it (then call :meth:`check`)."""
+    def run(self, n_sub: int, env_ids: np.ndarray | None = None) -> int:
+        """Advance the envs ``env_ids`` (sorted, unique; all if None) by up to ``n_sub`` substeps and
+        return how many ran: a tripped guard stops the run after the substep that tripped it (then
+        call :meth:`check`). The other envs keep their state; each env's physics is independent of
+        which others run beside it (bit-identical either way)."""
         if n_sub <= 0:
             return 0
+        ids = np.arange(self.n_envs, dtype=np.int32) if env_ids is None else np.asarray(env_ids, dtype=np.int32)
+        if ids.size == 0:
+            return 0
+        self._select(ids)
         if self.driver == "cpu":
             self.barrier_count[None] = 0
-            self._run_fused(n_sub, self.cur)
+            self._run_fused(n_sub, self.cur, self.n_active)
             done = int(self.steps_done[None])
         else:
             self.steps_done[None] = 0
@@ -383,10 +396,39 @@ class BeadEngine:
             done = int(self.steps_done[None])
             if int(self.err_code[None]) == 0:
                 self.n_need[None] = 0
+        if done % 2 and self.n_active < self.n_envs:
+            self._carry_idle(self.cur)  # idle envs' state must sit in the buffer that becomes current
         self.cur = (self.cur + done) % 2
         if self.has_gripper:
             self._tactile()
         return done
+
+    def _select(self, ids: np.ndarray) -> None:
+        if ids.size != self.n_active or not np.array_equal(self.active_ids.to_numpy()[: ids.size], ids):
+            full = np.zeros(self.n_envs, dtype=np.int32)
+            full[: ids.size] = ids
+            self.active_ids.from_numpy(full)
+            mask = np.zeros(self.n_envs, dtype=np.int32)
+            mask[ids] = 1
+            self.active.from_numpy(mask)
+            self.n_active = int(ids.size)
+        # the rebuild count covers the running envs only (idle ones keep their flags for later)
+        self.n_need[None] = int(self.need_rebuild.to_numpy()[ids].sum())
+
+    @ti.kernel
+    def _carry_idle(self, src: ti.i32):
+        for e, i in ti.ndrange(self.n_envs, self.x.shape[2]):
+            if not self.active[e]:
+                self.x[1 - src, e, i] = self.x[src, e, i]
+                self.v[1 - src, e, i] = self.v[src, e, i]
+                self.w[1 - src, e, i] = self.w[src, e, i]
+                if ti.static(self.has_object):
+                    if i == 0:
+                        self.obj_x[1 - src, e] = self.obj_x[src, e]
+                        self.obj_q[1 - src, e] = self.obj_q[src, e]
+                        self.obj_v[1 - src, e] = self.obj_v[src, e]
+                        self.obj_w[1 - src, e] = self.obj_w[src, e]
+                        self.obj_L[1 - src, e] = self.obj_L[src, e]
 
     def check(self) -> None:
         """Raise SimulationError for the most severe guard that tripped (and clear the guards).

@@ -83,12 +83,18 @@ class Scene:
         return self._engine.inertia
 
     # ----------------------------------------------------------------------------------------------
-    def step(self, n: int = 1) -> None:
-        """Advance every env by ``n`` substeps of ``dt``; a tripped guard raises SimulationError."""
+    def step(self, n: int = 1, env_ids=None) -> None:
+        """Advance the envs ``env_ids`` (all if None) by ``n`` substeps of ``dt``; the others keep
+        their state and their clock, and cost nothing. Each env's result does not depend on which
+        others ran beside it. A tripped guard raises SimulationError."""
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise ConfigError(f"n = {n!r} is out of range: allowed an integer >= 0 (substeps)")
-        done = self._engine.run(int(n))
-        self.substeps += done  # what ran, also when a guard stopped the run early
+        ids = None if env_ids is None else np.unique(self._env_ids(env_ids))
+        done = self._engine.run(int(n), ids)
+        if ids is None:
+            self.substeps += done  # what ran, also when a guard stopped the run early
+        else:
+            self.substeps[ids] += done
         self._engine.check()
 
     def _env_ids(self, env_ids) -> np.ndarray:
@@ -349,15 +355,20 @@ class Scene:
         for e in self._env_ids(env_ids):
             self._engine.command_close(int(e), speed)
 
-    def run_gripper(self, max_substeps: int, chunk: int = 100) -> int:
-        """Step until no env's gripper is moving or closing (or ``max_substeps``); returns substeps run."""
+    def run_gripper(self, max_substeps: int, chunk: int = 100, env_ids=None, only_busy: bool = False) -> int:
+        """Step the envs ``env_ids`` (all if None) until none of their grippers is moving or closing
+        (or ``max_substeps``), in chunks of ``chunk`` substeps; returns the substeps run. With
+        ``only_busy`` each chunk advances only the envs whose gripper is still busy (the others wait,
+        their clocks stopped) — the cheap way to finish moves of different lengths."""
+        ids = self._env_ids(env_ids)
         done = 0
         while done < max_substeps:
             st = self._engine.gripper_state()
-            if not (st["moving"].any() or st["closing"].any()):
+            busy = ids[(st["moving"] | st["closing"])[ids]]
+            if busy.size == 0:
                 break
             n = min(chunk, max_substeps - done)
-            self.step(n)
+            self.step(n, busy if only_busy else (None if env_ids is None else ids))
             done += n
         return done
 

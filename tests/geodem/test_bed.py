@@ -337,3 +337,23 @@ def test_other_seed_builds_another_bank_file(banked):
     with np.load(banked[1][0]) as a, np.load(new[0]) as b:
         assert not np.array_equal(a["x"], b["x"])
     assert other.bead_positions().shape == (3, 50, 3)
+
+
+@pytest.mark.parametrize("driver", ["cpu", "phases"])
+def test_stepping_a_subset_of_envs_matches_stepping_all(twin, driver):
+    """Envs left out of a step keep their state and clock; the stepped ones (odd substep counts
+    included, so the double buffers flip for some envs only) evolve exactly as in a full step."""
+    _, _, initial, snaps, _ = twin
+    scene = geodem.Scene(CFG3, driver=driver)
+    scene.step(123, env_ids=[1])
+    x, v, w = _state(scene)
+    np.testing.assert_array_equal(x[[0, 2]], initial[0][[0, 2]])  # untouched
+    assert list(scene.substeps) == [0, 123, 0]
+    scene.step(500 - 123, env_ids=[1])
+    scene.step(250, env_ids=[2, 0])
+    scene.step(250, env_ids=[0, 2])
+    for u, s in zip(_state(scene), snaps[500]):
+        np.testing.assert_array_equal(u, s)
+    assert list(scene.substeps) == [500, 500, 500]
+    with pytest.raises(geodem.ConfigError, match="env_ids"):
+        scene.step(1, env_ids=[3])

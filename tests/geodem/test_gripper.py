@@ -82,3 +82,29 @@ def test_bad_gripper_commands(table):
         table.set_gripper(None, (0.2, 0.2))
     with pytest.raises(ConfigError, match="object"):
         table.set_object(None, "banana", (0.2, 0.2, 0.1))
+
+
+def test_busy_envs_step_alone_with_the_same_result():
+    """run_gripper(only_busy=True) advances only the envs still moving; their object and gripper
+    evolve bit-identically to a run of every env, and the idle env's state does not change."""
+    cfg = SceneConfig(bed=BedConfig(count=0, container_x_m=0.4, container_y_m=0.4),
+                      objects=ObjectConfig(shapes=("cube",)), gripper=GripperConfig(enabled=True),
+                      sim=SimConfig(num_envs=2))
+    results = []
+    for only_busy in (False, True):
+        scene = geodem.Scene(cfg)
+        for e in (0, 1):
+            scene.set_object([e], "cube", (0.2, 0.2, 0.0251 + 0.001 * e))
+            scene.set_gripper([e], (0.12, 0.2 - 0.0715, 0.005))
+        before = {k: v.copy() for k, v in scene.object_state().items()}
+        n = scene.move_gripper([0], (0.07, 0.0, 0.0))
+        scene.run_gripper(n + 10, chunk=37, only_busy=only_busy)
+        results.append((scene.object_state(), scene.gripper_state(), scene.tactile(), scene.substeps.copy()))
+    (obj_a, gr_a, tac_a, sub_a), (obj_b, gr_b, tac_b, sub_b) = results
+    assert obj_a["x"][0, 0] - before["x"][0, 0] > 0.005  # env 0 pushed its cube
+    for k in ("x", "q", "v", "w"):
+        np.testing.assert_array_equal(obj_a[k][0], obj_b[k][0])
+        np.testing.assert_array_equal(obj_b[k][1], before[k][1])  # idle env untouched
+    np.testing.assert_array_equal(gr_a["pos"][0], gr_b["pos"][0])
+    np.testing.assert_array_equal(tac_a["net"][0], tac_b["net"][0])
+    assert sub_a[0] == sub_b[0] == sub_a[1] and sub_b[1] == 0
