@@ -21,7 +21,7 @@ from .config import BedConfig, SceneConfig, config_hash, lattice_shape
 __all__ = ["PHYSICS_VERSION", "lattice_positions", "near_points", "bed_seed", "cache_dir", "BedBank"]
 
 # Bump whenever the contact law, the integrator or the bed construction changes.
-PHYSICS_VERSION = 1
+PHYSICS_VERSION = 2
 
 
 def lattice_positions(bed: BedConfig, rng: np.random.Generator, exclude=None) -> np.ndarray:
@@ -90,7 +90,8 @@ class BedBank:
     contact history (``nbr_count``, ``nbr``, ``shear``, ``wall_shear``, ``x_ref``); with objects also
     ``object_index`` (into ``objects.shapes``) and ``obj_x``, ``obj_q``, ``obj_v``, ``obj_w`` with the
     clump contact history (``cl_*``); with a gripper its ``gr_pos``, ``gr_yaw``, ``gr_open``. Bed b
-    holds object ``shapes[b % len(shapes)]`` ahead of the left (even b) or right (odd b) finger.
+    holds object ``shapes[b % len(shapes)]`` ahead of the left (even ``b // len(shapes)``) or the right
+    (odd) finger.
     """
 
     def __init__(self, cfg: SceneConfig, progress: bool = True):

@@ -162,6 +162,41 @@ def rayleigh_time_step(radius_m: float, material: MaterialConfig) -> float:
     return math.pi * radius_m * math.sqrt(material.density_kg_m3 / shear_modulus) / (0.1631 * nu + 0.8766)
 
 
+def object_contact_time_step(sphere_radius_m: float, material: MaterialConfig, other: MaterialConfig, mass_kg: float,
+                             force_n: float) -> float:
+    """Oscillation period 2π √(m/k) of an object of ``mass_kg`` on one clump sphere (radius
+    ``sphere_radius_m``, Hertz against a flat of ``other``'s material) loaded with ``force_n``:
+    k = dF/dδ = 1.5 F^(1/3) (4/3 E* √R)^(2/3). The step that sets dt where there are no beads, s."""
+    e_star = 1.0 / ((1 - material.poisson_ratio**2) / material.youngs_modulus_pa
+                    + (1 - other.poisson_ratio**2) / other.youngs_modulus_pa)
+    stiff = 4.0 / 3.0 * e_star * math.sqrt(sphere_radius_m)
+    k = 1.5 * force_n ** (1.0 / 3.0) * stiff ** (2.0 / 3.0)
+    return 2.0 * math.pi * math.sqrt(mass_kg / k)
+
+
+# A grasped object touches each finger with a column of clump spheres and can twist between them:
+# the stiffest mode is ~10x faster than one sphere carrying the whole mass. Measured with
+# examples/tabletop_grasp.py (fast speeds): dt = 5e-4 s blows the cube up at the force limit,
+# 2.5e-4 s lifts all 7 training objects; the limit below is 4.6e-4 s for the cube.
+_GRASP_MODE_FACTOR = 10.0
+
+
+def validate_object_step(cfg: "SceneConfig", lightest_mass_kg: float) -> None:
+    """Where the gripper can squeeze an object (or there are no beads), dt must not exceed ``sim.dt_safety`` × the object's contact period at the
+    gripper's force limit (the largest designed load) for the lightest object of the scene, divided
+    by the grasp-mode factor (10, measured). Applies beside the beads' check when a gripper can grasp."""
+    if cfg.bed.count > 0 and not cfg.gripper.enabled:
+        return
+    t_c = object_contact_time_step(cfg.objects.sphere_radius_m, cfg.objects.material, cfg.gripper.material,
+                                   lightest_mass_kg, max(cfg.gripper.force_limit_n, 1.0)) / _GRASP_MODE_FACTOR
+    limit = cfg.sim.dt_safety * t_c
+    if cfg.sim.dt_s > limit:
+        raise ConfigError(
+            f"sim.dt_s = {cfg.sim.dt_s:g} s is above the stable step: allowed (0, {limit:.3g}] s (= sim.dt_safety "
+            f"{cfg.sim.dt_safety:g} × grasp contact period {t_c:.3g} s of the lightest object, {lightest_mass_kg:g} kg, "
+            f"at the gripper's force limit)")
+
+
 def _finite(v) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -281,6 +316,8 @@ def validate(cfg: SceneConfig) -> None:
     _validate_bed(cfg.bed)
     _validate_sim(cfg.sim)
     _validate_parts(cfg)
+    if cfg.bed.count == 0:
+        return  # no beads: the object's contact period sets the step (validate_object_step)
     t_r = rayleigh_time_step(cfg.bed.bead_radius_m, cfg.bead)
     limit = cfg.sim.dt_safety * t_r
     if cfg.sim.dt_s > limit:

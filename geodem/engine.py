@@ -214,6 +214,7 @@ class BeadEngine:
         self.gr_steps_left = ti.field(ti.i32, shape=E)  # substeps left of the current move
         self.gr_closing = ti.field(ti.i32, shape=E)
         self.gr_object_force = ti.field(vec, shape=(E, 2))  # force of the object on each finger, N
+        self.gr_bead_squeeze = ti.field(ti.f32, shape=(E, 2))  # largest bead push outwards this substep, N
         self.bead_finger_shear = ti.field(vec, shape=(E, N, 2))
         self.bf_force = ti.field(vec, shape=(E, N, 2))  # force of each bead on each finger, N
         self.bf_point = ti.field(vec, shape=(E, N, 2))  # its contact point on the finger, m

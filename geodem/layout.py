@@ -54,10 +54,11 @@ def object_rest_pose(shape, clump: np.ndarray, sphere_radius: float, yaw: float)
 def make_layout(index: int, rng: np.random.Generator, names: tuple[str, ...], shapes: dict, clumps: dict,
                 sphere_radius: float, container_xy: tuple[float, float], opening: float,
                 geometry: EpisodeLayout = EpisodeLayout()) -> Layout:
-    """The layout of episode ``index``: object ``names[index % len(names)]``, side ``index % 2``,
-    lateral offset and yaw drawn from ``rng``."""
+    """The layout of episode ``index``: object ``names[index % len(names)]``, side
+    ``(index // len(names)) % 2`` (so every object gets both sides in turn), lateral offset and yaw
+    drawn from ``rng``."""
     name = names[index % len(names)]
-    side = index % 2
+    side = (index // len(names)) % 2
     lx, ly = container_xy
     gx, gy = geometry.start_x_frac * lx, 0.5 * ly
     finger_y = gy + (0.5 if side == 0 else -0.5) * opening

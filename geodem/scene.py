@@ -11,7 +11,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from .beds import BedBank, bed_seed, lattice_positions
-from .config import SceneConfig, validate
+from .config import SceneConfig, validate, validate_object_step
 from .engine import BeadEngine
 from .errors import ConfigError
 from .runtime import runtime_info
@@ -46,6 +46,8 @@ class Scene:
                 self._clumps[name] = self._shapes[name].clump(cfg.objects.sphere_radius_m, cfg.objects.spacing_m)
         max_clump = max((len(c) for c in self._clumps.values()), default=0)
         ref_mass = min((sh.mass_kg for sh in self._shapes.values()), default=0.1)
+        if self._shapes:
+            validate_object_step(cfg, ref_mass)
         self._engine = BeadEngine(cfg, threads=info.threads, driver=driver, max_clump=max_clump, ref_object_mass=ref_mass)
         self.object_names: list[str | None] = [None] * cfg.sim.num_envs  # the object placed in each env
         self._rng = np.random.default_rng(np.random.SeedSequence([cfg.sim.seed, 0x5EED]))
@@ -107,19 +109,27 @@ class Scene:
             raise ConfigError(f"env_ids = {ids.tolist()} is out of range: allowed integers in [0, {self.num_envs - 1}]")
         return ids.astype(np.int64)
 
-    def reset(self, env_ids: Iterable[int] | None = None) -> None:
+    def reset(self, env_ids: Iterable[int] | None = None, beds: Iterable[int] | None = None) -> None:
         """Restore the initial state of the given envs (all if None); other envs are not touched.
 
         With ``bed.initial == "settled"`` each env gets a bed drawn from the bank (seeded by
-        ``sim.seed``, contact history included). Otherwise env e gets a fresh start seeded by
+        ``sim.seed``, or bank indices ``beds``, one per env id; contact history included). Otherwise env e gets a fresh start seeded by
         (seed, e): its object (if any) at the episode layout of index e (:mod:`geodem.layout`), the
         gripper at the layout's start (inserted at working depth if ``bed.gripper_inserted``, else
         above the box), and the jittered lattice of beads with the sites they occupy removed.
         """
-        for e in self._env_ids(env_ids):
+        ids = self._env_ids(env_ids)
+        if beds is not None:
+            beds = np.atleast_1d(np.asarray(beds))
+            if self._bank is None or beds.shape != ids.shape or not np.issubdtype(beds.dtype, np.integer) \
+                    or (beds.size and (beds.min() < 0 or beds.max() >= len(self._bank))):
+                n = len(self._bank) if self._bank is not None else 0
+                raise ConfigError(f"beds = {beds.tolist()} is out of range: allowed one bank index in [0, {n - 1}] "
+                                  "per env id (a scene with bed.initial = 'settled')")
+        for k, e in enumerate(ids):
             e = int(e)
             if self._bank is not None:
-                b = int(self._rng.integers(len(self._bank)))
+                b = int(self._rng.integers(len(self._bank))) if beds is None else int(beds[k])
                 self._restore(e, self._bank.bed(b))
                 self.bed_index[e] = b
             else:
@@ -408,6 +418,16 @@ class Scene:
             az = np.broadcast_to([0.0, 0.0, -1.0], ax.shape)
             axes[:, k] = np.stack([ax, np.cross(az, ax), az], axis=1)
         return origins, axes
+
+    @property
+    def bank_size(self) -> int:
+        """Settled beds in the bank (0 without one)."""
+        return len(self._bank) if self._bank is not None else 0
+
+    def bank_object(self, bed: int) -> str | None:
+        """The object buried in bank bed ``bed``."""
+        data = self._bank.bed(bed)
+        return self.config.objects.shapes[int(data["object_index"])] if "object_index" in data else None
 
     @property
     def list_cutoff_m(self) -> float:

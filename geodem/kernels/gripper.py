@@ -74,9 +74,10 @@ def finger_contact(st: ti.template(), e, fi: ti.template(), p, vp, wp, radius, s
 def update_gripper(st: ti.template(), e):
     """Advance env e's gripper by one substep of its commanded motion (kinematic, velocity-driven).
 
-    A translation/rotation runs for ``gr_steps_left`` substeps; closing runs until the force that the
-    object exerts along the closing axis on either finger reaches the force limit, or until the
-    fingers are fully closed. Bead forces do not stop the closing (they are ubiquitous, ~1 N).
+    A translation/rotation runs for ``gr_steps_left`` substeps; closing runs until the squeeze along
+    the closing axis on either finger — the object's total force, or the largest single bead's
+    (a bead trapped between finger and object carries the grip too) — reaches the force limit, or
+    until the fingers are fully closed. The many small bead forces of the bed do not add up here.
     """
     if st.gr_steps_left[e] > 0:
         st.gr_pos[e] += st.gr_vel[e] * st.dt
@@ -89,11 +90,14 @@ def update_gripper(st: ti.template(), e):
     if st.gr_closing[e]:
         _, ey = finger_axes(st, e)
         grip = ti.max(st.gr_object_force[e, 0].dot(ey), -st.gr_object_force[e, 1].dot(ey))
+        grip = ti.max(grip, ti.max(st.gr_bead_squeeze[e, 0], st.gr_bead_squeeze[e, 1]))
         if grip >= st.force_limit or st.gr_open[e] <= st.min_opening:
             st.gr_closing[e] = 0
             st.gr_open_rate[e] = 0.0
         else:
             st.gr_open[e] = ti.max(st.gr_open[e] + st.gr_open_rate[e] * st.dt, st.min_opening)
+    for fi in ti.static(range(2)):
+        st.gr_bead_squeeze[e, fi] = 0.0
 
 
 @ti.func

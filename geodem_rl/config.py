@@ -1,0 +1,162 @@
+"""The retrieval task's configuration: :class:`TaskConfig`, the ``paper`` and ``fast`` physics
+presets, and the object-list grammar shared by every CLI.
+
+Units are SI (m, N, s, rad); the action interface alone speaks cm and degrees (PAPER.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import geodem
+from geodem.config import BedConfig, GripperConfig, MaterialConfig, ObjectConfig, SceneConfig, SimConfig
+from geodem.errors import ConfigError
+from geodem.layout import EpisodeLayout
+from geodem.shapes import ALL_OBJECTS, TRAIN_OBJECTS, UNSEEN_OBJECTS
+
+__all__ = ["TaskConfig", "PHYSICS_PRESETS", "MODES", "parse_objects", "scene_config", "PRESET_NOTES"]
+
+MODES = ("tabletop", "granular")
+PHYSICS_PRESETS = ("paper", "fast")
+
+# The threshold of the force filter in granular media per physics preset: the smallest integer above
+# the largest grouped contact force of ``python -m geodem.calibrate`` on that preset's bed (README,
+# "Calibration"). On the table there are no ubiquitous (bead) contacts: whatever the finger feels is
+# the object, and sliding a 0.1 kg cube takes only ~0.4 N, so the table's filter only drops noise.
+CALIBRATED_THRESHOLD_N = {"paper": 5.0, "fast": 5.0}
+TABLETOP_THRESHOLD_N = 0.1
+
+PRESET_NOTES = {
+    "paper": "PHYSICS.md defaults: beads E = 5e6 Pa, dt = 1e-4 s, travel 0.10 m/s, 1.5 rad/s; "
+             "the gripper descends into the bed at every episode start",
+    "fast": "beads softened to E = 2e6 Pa, dt = 2.5e-4 s, travel 0.20 m/s, 3 rad/s, closing 0.10 m/s, "
+            "lift 0.20 m/s, grip force 10 N; banked beds hold the gripper already inserted",
+}
+
+
+def parse_objects(spec: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    """``train`` | ``unseen`` | ``all`` | ``NAME[,NAME…]`` (names of :mod:`geodem.shapes`) → names."""
+    if not isinstance(spec, str):
+        names = tuple(spec)
+    elif spec == "train":
+        return TRAIN_OBJECTS
+    elif spec == "unseen":
+        return UNSEEN_OBJECTS
+    elif spec == "all":
+        return ALL_OBJECTS
+    else:
+        names = tuple(n.strip() for n in spec.split(",") if n.strip())
+    bad = [n for n in names if n not in ALL_OBJECTS]
+    if not names or bad:
+        raise ConfigError(f"objects = {spec!r} is out of range: allowed train, unseen, all or a comma-separated list "
+                          f"of {', '.join(ALL_OBJECTS)}")
+    return names
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Everything that defines a retrieval task (defaults: PAPER.md / PHYSICS.md).
+
+    mode: ``tabletop`` (no beads, the object rests on the table) or ``granular`` (buried in beads).
+    objects: object names, one drawn per episode (uniformly, by the task's generator).
+    physics: ``paper`` or ``fast`` (see ``PRESET_NOTES``); scene: optional SceneConfig overriding the
+    preset's (for tests and studies). beads: beads per env in granular mode.
+    history: observation history h (the last h steps). max_episode_steps: time limit.
+    force_threshold_n: the pushing-contact filter, N (None: the preset's calibrated value in granular
+    media, 0.1 N on the table).
+    force_filter: ``grouped`` (the largest grouped contact must exceed the threshold; the paper's
+    simulation) or ``net`` (the net force must; the DISCO-like sensor, with the largest contact's point).
+    location_noise_m / force_noise_n: half-widths of the uniform noise per element.
+    reward_alpha / reward_beta: the reward's distance gain and success bonus.
+    beds_per_object: settled beds banked per object (granular); the bank cycles the two sides.
+    max_redraws: approach misses allowed in a row before a reset is declared impossible.
+    """
+
+    mode: str = "tabletop"
+    objects: tuple[str, ...] = ("cube",)
+    num_envs: int = 1
+    seed: int = 0
+    physics: str = "fast"
+    beads: int = 4000
+    history: int = 10
+    max_episode_steps: int = 100
+    force_threshold_n: float | None = None
+    force_filter: str = "grouped"
+    location_noise_m: float = 0.01
+    force_noise_n: float = 0.2
+    reward_alpha: float = 20.0
+    reward_beta: float = 800.0
+    step_m: float = 0.01
+    step_rad: float = math.radians(15.0)
+    beds_per_object: int = 8
+    max_redraws: int = 20
+    layout: EpisodeLayout = field(default_factory=EpisodeLayout)
+    scene: SceneConfig | None = None
+
+    @property
+    def threshold_n(self) -> float:
+        if self.force_threshold_n is not None:
+            return float(self.force_threshold_n)
+        return CALIBRATED_THRESHOLD_N[self.physics] if self.mode == "granular" else TABLETOP_THRESHOLD_N
+
+
+def validate_task(cfg: TaskConfig) -> TaskConfig:
+    """Check the fields (ConfigError naming the field and the allowed range); returns cfg with the
+    object list parsed."""
+    def check(ok, name, value, allowed):
+        if not ok:
+            raise ConfigError(f"{name} = {value!r} is out of range: allowed {allowed}")
+
+    check(cfg.mode in MODES, "mode", cfg.mode, " or ".join(MODES))
+    check(cfg.physics in PHYSICS_PRESETS, "physics", cfg.physics, " or ".join(PHYSICS_PRESETS))
+    check(cfg.force_filter in ("grouped", "net"), "force_filter", cfg.force_filter, "grouped or net")
+    for name, lo in (("num_envs", 1), ("history", 1), ("max_episode_steps", 1), ("beds_per_object", 1),
+                     ("max_redraws", 1), ("beads", 1)):
+        v = getattr(cfg, name)
+        check(isinstance(v, int) and not isinstance(v, bool) and v >= lo, name, v, f"an integer >= {lo}")
+    for name in ("location_noise_m", "force_noise_n", "reward_alpha", "reward_beta"):
+        v = getattr(cfg, name)
+        check(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, name, v, "a finite number >= 0")
+    t = cfg.force_threshold_n
+    check(t is None or (isinstance(t, (int, float)) and math.isfinite(t) and t > 0), "force_threshold_n", t,
+          "None (calibrated) or a finite number > 0 (N)")
+    return replace(cfg, objects=parse_objects(cfg.objects))
+
+
+def _physics(preset: str, mode: str) -> tuple[MaterialConfig, SimConfig, GripperConfig]:
+    if preset == "paper":
+        return MaterialConfig(), SimConfig(dt_s=1e-4), GripperConfig(enabled=True)
+    # fast: beads 2.5x softer (E = 2e6 Pa: Rayleigh check 2.6e-4 s); softer still (5e5 Pa) and a bead
+    # trapped between finger and object overlaps more than half its radius at the grip force. The
+    # grip force is 10 N (enough for the 0.37 kg can at mu = 0.8) so the clump spheres stay within
+    # their overlap guard too.
+    beads = MaterialConfig(youngs_modulus_pa=2e6)
+    grip = GripperConfig(enabled=True, travel_speed_m_s=0.2, rotation_speed_rad_s=3.0, closing_speed_m_s=0.1,
+                         lift_speed_m_s=0.2, force_limit_n=10.0)
+    return beads, SimConfig(dt_s=2.5e-4), grip
+
+
+def scene_config(cfg: TaskConfig) -> SceneConfig:
+    """The SceneConfig of a task (its ``scene`` override, or the physics preset's), with the task's
+    objects, env count and seed."""
+    if cfg.scene is not None:
+        base = cfg.scene
+    else:
+        beads, sim, grip = _physics(cfg.physics, cfg.mode)
+        if cfg.mode == "granular":
+            bed = BedConfig(count=cfg.beads, initial="settled", gripper_inserted=cfg.physics == "fast")
+        else:
+            bed = BedConfig(count=0, initial="lattice")
+        base = SceneConfig(bead=beads, bed=bed, sim=sim, gripper=grip)
+    bed = base.bed
+    if cfg.mode == "granular":
+        bed = replace(bed, bank_size=cfg.beds_per_object * len(cfg.objects), initial="settled")
+    sim = replace(base.sim, num_envs=cfg.num_envs, seed=cfg.seed)
+    return replace(base, bed=bed, sim=sim, objects=replace(base.objects or ObjectConfig(), shapes=tuple(cfg.objects)),
+                   gripper=replace(base.gripper, enabled=True))
+
+
+def build_scene(cfg: TaskConfig, progress: bool = True) -> geodem.Scene:
+    geodem.init()
+    return geodem.Scene(scene_config(cfg), progress=progress)

@@ -1,0 +1,302 @@
+"""The batched retrieval task as an rsl-rl-lib ``VecEnv`` (torch tensors, leading env dimension).
+
+An episode (PAPER.md, PHYSICS.md "Episode geometry"): the object lies 10 cm ahead of the left or the
+right finger (±2 cm lateral, random yaw); the gripper starts behind it facing +x, descends to the
+working depth (granular ``paper`` physics; ``fast`` banks beds with the gripper already inserted;
+on the table it starts at working depth, nothing is in the way), shakes (granular only: ±5 mm
+along y, 3 cycles), then moves forward 1 cm per step until the first pushing contact — the policy
+acts from there. An approach that travels 15 cm without one is a miss: the episode is re-drawn and
+the miss counted (``extras["episode"]["approach_misses"]``).
+
+Action (E, 4), class indices as floats: [dx, dy, dθ, G] with dx, dy ∈ {0, 1, 2} → {−1, 0, +1} cm
+in the world frame of the episode start, dθ ∈ {0, 1, 2} → {−15°, 0, +15°} about the gripper's
+vertical axis, G ∈ {0, 1}. G = 1 closes the gripper (until the force limit or closed), lifts it
+0.15 m and judges success (the object rose ≥ 8 cm and lies between the fingers); the episode ends.
+Every other action lasts at least the time of a 1 cm move (a no-op holds still for that long); a
+move that would put a finger centre closer than 5 mm to a wall is dropped (rotation first, then
+translation) — the workspace is the container.
+
+Observation: :mod:`geodem_rl.sensing` (160 floats for h = 10), read at the last substep of each
+action step. Reward: α (1/(d_t + 0.1) − 1/(d_{t−1} + 0.1)) + β [success], d the planar distance
+between the gripper centre and the object's centre of mass (d_{−1}: at the end of the approach).
+Finished envs (grasp or 100 steps; ``extras["time_outs"]`` marks the latter) reset themselves.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from geodem.errors import ConfigError, SimulationError
+from geodem.layout import make_layout
+
+from .config import TaskConfig, build_scene, validate_task
+from .sensing import History, filter_contacts, make_entry
+
+__all__ = ["RetrievalEnv", "ACTION_NVEC"]
+
+ACTION_NVEC = (3, 3, 3, 2)
+_WALL_MARGIN_M = 0.005
+
+
+class RetrievalEnv(VecEnv):
+    """``cfg.num_envs`` retrieval episodes advanced together; see the module docstring.
+
+    cfg: a :class:`TaskConfig` (keyword overrides are applied on top). progress: show bank-building
+    progress. Attributes follow rsl-rl-lib's ``VecEnv``; ``scene`` is the underlying geodem Scene.
+    """
+
+    def __init__(self, cfg: TaskConfig | None = None, progress: bool = True, **overrides):
+        cfg = validate_task(replace(cfg or TaskConfig(), **overrides))
+        self.cfg = cfg
+        self.num_envs = cfg.num_envs
+        self.num_actions = len(ACTION_NVEC)
+        self.max_episode_length = cfg.max_episode_steps
+        self.device = "cpu"
+        self.scene = build_scene(cfg, progress=progress)
+        g = self.scene.config.gripper
+        self._g = g
+        self._dt = self.scene.dt
+        self._unit_substeps = int(math.ceil(cfg.step_m / g.travel_speed_m_s / self._dt - 1e-9))
+        self._box = (self.scene.config.bed.container_x_m, self.scene.config.bed.container_y_m)
+        self._reseed(cfg.seed)
+        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
+        self.history = History(self.num_envs, cfg.history)
+        self.paused = torch.zeros(self.num_envs, dtype=torch.bool)
+        self.prev_dist = torch.zeros(self.num_envs)
+        self.misses = torch.zeros(self.num_envs)  # approach misses at each env's last reset
+        self.total_misses = 0
+        self.episodes_started = torch.zeros(self.num_envs, dtype=torch.long)
+        self._reset_envs(np.arange(self.num_envs))
+
+    # ----------------------------------------------------------------------------------------------
+    # VecEnv
+    @property
+    def num_obs(self) -> int:
+        return self.history.size
+
+    def get_observations(self) -> TensorDict:
+        obs = self.history.flat()
+        return TensorDict({"policy": obs, "critic": obs.clone()}, batch_size=[self.num_envs])
+
+    def reset(self) -> TensorDict:
+        """Start a new episode in every env; returns the observations."""
+        self._reset_envs(np.arange(self.num_envs))
+        return self.get_observations()
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        """Apply one action per env (E, 4) (class indices, see the module docstring); returns
+        (observations, rewards (E,), dones (E,), extras) with ``extras["time_outs"]`` (E,) and,
+        when episodes ended, ``extras["episode"]``: success, length, grasp_attempted and
+        approach_misses per finished episode (rsl-rl averages and logs them)."""
+        a = self._check_actions(actions)
+        active = ~self.paused
+        grasp = active & (a[:, 3] == 1)
+        move = active & ~grasp
+        steps = a.to(torch.float32) - torch.tensor([1.0, 1.0, 1.0, 0.0])
+        # Move, then grasp
+        move_ids = torch.nonzero(move).flatten().numpy()
+        if move_ids.size:
+            self._apply_moves(move_ids, steps[move_ids].numpy())
+            p, f = self._reading(move_ids)
+            self.history.push(torch.from_numpy(move_ids), make_entry(p, f, steps[move_ids]))
+        success = torch.zeros(self.num_envs, dtype=torch.bool)
+        grasp_ids = torch.nonzero(grasp).flatten().numpy()
+        if grasp_ids.size:
+            success[grasp_ids] = torch.from_numpy(self._grasp(grasp_ids))
+        # Reward
+        dist = self._distance()
+        rew = self.cfg.reward_alpha * (1.0 / (dist + 0.1) - 1.0 / (self.prev_dist + 0.1))
+        rew = rew + self.cfg.reward_beta * success.float()
+        rew[~active] = 0.0
+        self.prev_dist = torch.where(active, dist, self.prev_dist)
+        self.episode_length_buf[active] += 1
+        time_out = active & ~grasp & (self.episode_length_buf >= self.max_episode_length)
+        done = grasp | time_out
+        extras = {"time_outs": time_out.clone()}
+        done_ids = torch.nonzero(done).flatten()
+        if done_ids.numel():
+            extras["episode"] = {
+                "success": success[done_ids].float(),
+                "length": self.episode_length_buf[done_ids].float(),
+                "grasp_attempted": grasp[done_ids].float(),
+                "approach_misses": self.misses[done_ids].clone(),
+            }
+            extras["success"] = success.clone()
+            self._reset_envs(done_ids.numpy())
+        return self.get_observations(), rew, done, extras
+
+    # ----------------------------------------------------------------------------------------------
+    # Checks and helpers
+    def _check_actions(self, actions) -> torch.Tensor:
+        a = torch.as_tensor(actions).detach().cpu()
+        if a.shape != (self.num_envs, self.num_actions):
+            raise ConfigError(f"actions has shape {tuple(a.shape)}: allowed ({self.num_envs}, {self.num_actions})")
+        a = a.to(torch.float64)
+        if not torch.isfinite(a).all():
+            raise ConfigError("actions contain NaN or inf: allowed class indices [dx, dy, dθ ∈ {0, 1, 2}, G ∈ {0, 1}]")
+        for k, (name, n) in enumerate(zip(("dx", "dy", "dθ", "G"), ACTION_NVEC)):
+            col = a[:, k]
+            if (col != torch.round(col)).any() or (col < 0).any() or (col > n - 1).any():
+                bad = col[(col != torch.round(col)) | (col < 0) | (col > n - 1)][0].item()
+                raise ConfigError(f"actions[:, {k}] ({name}) = {bad:g} is out of range: allowed class indices "
+                                  f"{{{', '.join(str(i) for i in range(n))}}}")
+        return a.to(torch.long)
+
+    def _reseed(self, seed: int) -> None:
+        self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A5C]))
+        self._noise = torch.Generator().manual_seed(int(seed) * 7919 + 17)
+
+    def _distance(self) -> torch.Tensor:
+        gp = self.scene.gripper_state()["pos"][:, :2].astype(np.float64)
+        op = self.scene.object_state()["x"][:, :2].astype(np.float64)
+        return torch.from_numpy(np.linalg.norm(gp - op, axis=1)).float()
+
+    def _finger_xy(self, pos: np.ndarray, yaw: float, opening: float) -> np.ndarray:
+        ey = np.array([-math.sin(yaw), math.cos(yaw)])
+        return np.stack([pos[:2] + 0.5 * opening * ey, pos[:2] - 0.5 * opening * ey])
+
+    def _inside(self, pos, yaw, opening) -> bool:
+        lo = self._g.finger_radius_m + _WALL_MARGIN_M
+        xy = self._finger_xy(pos, yaw, opening)
+        return bool((xy[:, 0] >= lo).all() and (xy[:, 0] <= self._box[0] - lo).all()
+                    and (xy[:, 1] >= lo).all() and (xy[:, 1] <= self._box[1] - lo).all())
+
+    def _apply_moves(self, ids: np.ndarray, steps: np.ndarray) -> None:
+        """Command each env's move (steps (n, 4) signed units) and run them, each env for at least
+        one unit step; envs whose move is shorter wait with their clocks stopped."""
+        st = self.scene.gripper_state()
+        lengths = np.empty(len(ids), dtype=np.int64)
+        for k, e in enumerate(ids):
+            e = int(e)
+            d = np.array([steps[k, 0] * self.cfg.step_m, steps[k, 1] * self.cfg.step_m, 0.0])
+            rot = float(steps[k, 2] * self.cfg.step_rad)
+            pos, yaw, opening = st["pos"][e].astype(np.float64), float(st["yaw"][e]), float(st["opening"][e])
+            if not self._inside(pos + d, yaw + rot, opening):
+                rot = 0.0 if self._inside(pos + d, yaw, opening) else rot
+                d = d if self._inside(pos + d, yaw + rot, opening) else np.zeros(3)
+                rot = rot if self._inside(pos + d, yaw + rot, opening) else 0.0
+            n = self.scene.move_gripper([e], d, rot) if (d.any() or rot) else 0
+            lengths[k] = max(n, self._unit_substeps)
+        self._run_lengths(ids, lengths)
+
+    def _run_lengths(self, ids: np.ndarray, lengths: np.ndarray) -> None:
+        """Advance env ids[k] by lengths[k] substeps, batching the envs still running."""
+        done = 0
+        for n in np.unique(lengths):
+            self.scene.step(int(n - done), env_ids=ids[lengths >= n])
+            done = int(n)
+
+    def _reading(self, ids: np.ndarray, noise: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+        tac = self.scene.tactile()
+        t = {k: torch.from_numpy(tac[k][ids]).float() for k in ("point", "force", "net")}
+        return filter_contacts(t["point"], t["force"], t["net"], self.cfg.threshold_n, self.cfg.force_filter,
+                               self.cfg.location_noise_m if noise else 0.0, self.cfg.force_noise_n if noise else 0.0,
+                               self._noise)
+
+    def _grasp(self, ids: np.ndarray) -> np.ndarray:
+        """Close, lift and judge envs ``ids``; returns success per env (bool array)."""
+        g, sc = self._g, self.scene
+        z0 = sc.object_state()["x"][ids, 2].astype(np.float64)
+        sc.close_gripper(ids)
+        opening = sc.gripper_state()["opening"][ids]
+        close_steps = int(np.ceil((opening.max() - 2 * g.finger_radius_m) / (2 * g.closing_speed_m_s) / self._dt)) + 20
+        sc.run_gripper(close_steps, chunk=50, env_ids=ids, only_busy=True)
+        sc.close_gripper(ids)  # no-op where still closing; keeps squeezing at the limit otherwise
+        n = sc.move_gripper(ids, (0.0, 0.0, g.lift_height_m), speed=g.lift_speed_m_s)
+        sc.step(n, env_ids=ids)
+        obj = sc.object_state()["x"][ids].astype(np.float64)
+        st = sc.gripper_state()
+        rise = obj[:, 2] - z0
+        planar = np.linalg.norm(obj[:, :2] - st["pos"][ids, :2], axis=1)
+        return (rise >= 0.08) & (planar < 0.5 * st["opening"][ids])
+
+    # ----------------------------------------------------------------------------------------------
+    # Episode start
+    def _draw(self, e: int) -> None:
+        """A new episode layout in env e (object, side, offset, yaw; bed from the bank)."""
+        cfg, sc = self.cfg, self.scene
+        k = int(self._rng.integers(len(cfg.objects)))
+        side = int((self.episodes_started[e] + e) % 2)
+        self.episodes_started[e] += 1
+        if cfg.mode == "granular":
+            n_obj = len(cfg.objects)
+            beds = [b for b in range(sc.bank_size) if b % n_obj == k]
+            sc.reset([e], beds=[int(self._rng.choice(beds))])
+            if not sc.config.bed.gripper_inserted:  # start just above the bed, then descend
+                st = sc.gripper_state()
+                x = sc.bead_positions()[e]
+                top = float(x[:, 2].max()) + sc.config.bed.bead_radius_m + 0.005
+                sc.set_gripper([e], (st["pos"][e, 0], st["pos"][e, 1], top), float(st["yaw"][e]))
+        else:
+            name = cfg.objects[k]
+            layout = make_layout(side, self._rng, (name,), {name: sc.shape(name)}, {name: sc._clumps[name]},
+                                 sc.config.objects.sphere_radius_m, self._box, self._g.max_opening_m, cfg.layout)
+            sc.reset([e])
+            sc.set_object([e], name, layout.object_pos, layout.object_quat)
+            sc.set_gripper([e], layout.gripper_pos, layout.gripper_yaw)
+
+    def _reset_envs(self, ids: np.ndarray) -> None:
+        """New episodes in envs ``ids``: draw, approach until the first pushing contact (re-drawing
+        misses), and start the observation history with that contact."""
+        ids = np.asarray(ids, dtype=np.int64)
+        self.misses[ids] = 0
+        pending = ids
+        for _ in range(self.cfg.max_redraws + 1):
+            for e in pending:
+                self._draw(int(e))
+            pending = self._approach(pending)
+            if pending.size == 0:
+                break
+            self.misses[pending] += 1
+            self.total_misses += int(pending.size)
+        else:
+            raise SimulationError(f"envs {pending.tolist()} missed the object on {self.cfg.max_redraws + 1} approaches "
+                                  "in a row: check the layout (TaskConfig.layout) and the force threshold")
+        t_ids = torch.from_numpy(ids)
+        self.episode_length_buf[t_ids] = 0
+        self.history.clear(t_ids)
+        p, f = self._reading(ids)
+        forward = torch.tensor([[1.0, 0.0, 0.0, 0.0]]).expand(len(ids), 4)
+        self.history.push(t_ids, make_entry(p, f, forward))
+        self.prev_dist[t_ids] = self._distance()[t_ids]
+
+    def _approach(self, ids: np.ndarray) -> np.ndarray:
+        """Descend, shake and advance envs ``ids``; returns the envs that missed."""
+        cfg, sc, lay = self.cfg, self.scene, self.cfg.layout
+        if cfg.mode == "granular":
+            if not sc.config.bed.gripper_inserted:
+                st = sc.gripper_state()
+                lengths = np.array([sc.move_gripper([int(e)], (0.0, 0.0, lay.tip_height_m - float(st["pos"][e, 2])))
+                                    for e in ids])
+                self._run_lengths(ids, lengths)
+            for _ in range(lay.shake_cycles):
+                for dy in (lay.shake_amplitude_m, -2 * lay.shake_amplitude_m, lay.shake_amplitude_m):
+                    n = sc.move_gripper(ids, (0.0, dy, 0.0))
+                    sc.step(n, env_ids=ids)
+        pending = ids
+        for _ in range(int(round(lay.miss_distance_m / cfg.step_m))):
+            n = sc.move_gripper(pending, (cfg.step_m, 0.0, 0.0))
+            sc.step(n, env_ids=pending)
+            p, f = self._reading(pending, noise=False)
+            touched = (f.abs().sum(dim=(1, 2)) > 0).numpy()
+            pending = pending[~touched]
+            if pending.size == 0:
+                break
+        return pending
+
+    # ----------------------------------------------------------------------------------------------
+    def set_paused(self, mask) -> None:
+        """Envs where ``mask`` is true ignore their actions and do not simulate (rewards 0, never
+        done) until unpaused — for evaluations that need exactly N episodes per env."""
+        self.paused = torch.as_tensor(mask, dtype=torch.bool).clone()
+
+    def seed(self, seed: int) -> None:
+        """Re-seed the task's generators (object and bed draws, layouts, noise)."""
+        self._reseed(seed)
+        self.episodes_started.zero_()
