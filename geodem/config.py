@@ -137,6 +137,7 @@ class GripperConfig:
     rotation_speed_rad_s: float = 1.5
     closing_speed_m_s: float = 0.05  # per finger
     force_limit_n: float = 20.0
+    stall_force_n: float = 40.0  # protective stop: a move ends where a finger meets this force (object or bead)
     lift_height_m: float = 0.15
     lift_speed_m_s: float = 0.10
     material: MaterialConfig = field(default_factory=MaterialConfig)  # E and ν of the finger skin
@@ -300,7 +301,7 @@ def _validate_parts(cfg: SceneConfig) -> None:
     _validate_material("objects.material", ob.material)
     g = cfg.gripper
     for name in ("finger_radius_m", "finger_length_m", "max_opening_m", "travel_speed_m_s", "rotation_speed_rad_s",
-                 "closing_speed_m_s", "force_limit_n", "lift_height_m", "lift_speed_m_s"):
+                 "closing_speed_m_s", "force_limit_n", "stall_force_n", "lift_height_m", "lift_speed_m_s"):
         _positive(f"gripper.{name}", getattr(g, name))
     _check(g.finger_length_m > 2 * g.finger_radius_m, "gripper.finger_length_m", g.finger_length_m, f"> 2 × finger_radius_m = {2 * g.finger_radius_m:g}")
     _check(g.max_opening_m > 2 * g.finger_radius_m, "gripper.max_opening_m", g.max_opening_m, f"> 2 × finger_radius_m = {2 * g.finger_radius_m:g}")

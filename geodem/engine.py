@@ -103,6 +103,7 @@ class BeadEngine:
         self.finger_length = g.finger_length_m
         self.min_opening = 2.0 * g.finger_radius_m
         self.force_limit = g.force_limit_n
+        self.stall_force = g.stall_force_n
         rf = g.finger_radius_m
         pr = cfg.pairs
         # Objects are far heavier than beads (m* = m_bead); fingers are kinematic (m* = m_bead).
@@ -215,6 +216,8 @@ class BeadEngine:
         self.gr_closing = ti.field(ti.i32, shape=E)
         self.gr_object_force = ti.field(vec, shape=(E, 2))  # force of the object on each finger, N
         self.gr_bead_squeeze = ti.field(ti.f32, shape=(E, 2))  # largest bead push outwards this substep, N
+        self.gr_bead_max = ti.field(ti.f32, shape=(E, 2))  # largest bead force magnitude this substep, N
+        self.gr_stalls = ti.field(ti.i32, shape=E)  # moves ended by the protective stop (diagnostic)
         self.bead_finger_shear = ti.field(vec, shape=(E, N, 2))
         self.bf_force = ti.field(vec, shape=(E, N, 2))  # force of each bead on each finger, N
         self.bf_point = ti.field(vec, shape=(E, N, 2))  # its contact point on the finger, m
@@ -643,6 +646,7 @@ class BeadEngine:
         return {
             "pos": self.gr_pos.to_numpy(), "yaw": self.gr_yaw.to_numpy(), "opening": self.gr_open.to_numpy(),
             "moving": self.gr_steps_left.to_numpy() > 0, "closing": self.gr_closing.to_numpy() > 0,
+            "stalls": self.gr_stalls.to_numpy(),
         }
 
     def tactile(self) -> dict[str, np.ndarray]:

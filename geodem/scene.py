@@ -384,7 +384,7 @@ class Scene:
 
     def gripper_state(self) -> dict[str, np.ndarray]:
         """``pos`` (E, 3) m (x, y, z_tip), ``yaw`` (E,) rad, ``opening`` (E,) m, ``moving`` and
-        ``closing`` (E,) bool."""
+        ``closing`` (E,) bool, ``stalls`` (E,) moves ended early by the protective stop so far."""
         self._require("gripper")
         return self._engine.gripper_state()
 

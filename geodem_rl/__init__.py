@@ -1,3 +1,11 @@
-"""geodem_rl: the GEOTACT retrieval task on top of geodem (in progress; see the open issues)."""
+"""The GEOTACT retrieval task on geodem: batched env, gymnasium view, baselines, evaluation."""
 
-__all__: list[str] = []
+import gymnasium as _gym
+
+from .config import TaskConfig, parse_objects
+from .env import RetrievalEnv
+
+__all__ = ["TaskConfig", "RetrievalEnv", "parse_objects"]
+
+if "geodem/Retrieval-v0" not in _gym.registry:
+    _gym.register(id="geodem/Retrieval-v0", entry_point="geodem_rl.gym_env:RetrievalGymEnv", max_episode_steps=None)

@@ -31,7 +31,7 @@ PRESET_NOTES = {
     "paper": "PHYSICS.md defaults: beads E = 5e6 Pa, dt = 1e-4 s, travel 0.10 m/s, 1.5 rad/s; "
              "the gripper descends into the bed at every episode start",
     "fast": "beads softened to E = 2e6 Pa, dt = 2.5e-4 s, travel 0.20 m/s, 3 rad/s, closing 0.10 m/s, "
-            "lift 0.20 m/s, grip force 10 N; banked beds hold the gripper already inserted",
+            "lift 0.20 m/s, grip force 10 N, protective stop at 15 N; banked beds hold the gripper already inserted",
 }
 
 
@@ -133,7 +133,7 @@ def _physics(preset: str, mode: str) -> tuple[MaterialConfig, SimConfig, Gripper
     # their overlap guard too.
     beads = MaterialConfig(youngs_modulus_pa=2e6)
     grip = GripperConfig(enabled=True, travel_speed_m_s=0.2, rotation_speed_rad_s=3.0, closing_speed_m_s=0.1,
-                         lift_speed_m_s=0.2, force_limit_n=10.0)
+                         lift_speed_m_s=0.2, force_limit_n=10.0, stall_force_n=15.0)
     return beads, SimConfig(dt_s=2.5e-4), grip
 
 

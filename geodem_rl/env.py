@@ -72,6 +72,7 @@ class RetrievalEnv(VecEnv):
         self.misses = torch.zeros(self.num_envs)  # approach misses at each env's last reset
         self.total_misses = 0
         self.episodes_started = torch.zeros(self.num_envs, dtype=torch.long)
+        self.auto_reset = True  # finished envs start their next episode inside step() (rsl-rl's contract)
         self._reset_envs(np.arange(self.num_envs))
 
     # ----------------------------------------------------------------------------------------------
@@ -128,7 +129,8 @@ class RetrievalEnv(VecEnv):
                 "approach_misses": self.misses[done_ids].clone(),
             }
             extras["success"] = success.clone()
-            self._reset_envs(done_ids.numpy())
+            if self.auto_reset:
+                self._reset_envs(done_ids.numpy())
         return self.get_observations(), rew, done, extras
 
     # ----------------------------------------------------------------------------------------------

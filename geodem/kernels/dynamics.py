@@ -92,11 +92,12 @@ def advance_bead(st: ti.template(), e, i, par, record):
     if ti.static(st.has_gripper):
         for fi in ti.static(range(2)):
             f, t, point, delta = finger_contact(st, e, fi, xi, vi, wi, r, st.bead_finger_shear, i, st.law_bf)
-            if delta > 0.0 and st.gr_closing[e]:
-                # the largest bead squeeze on this finger, outwards along the closing axis (a max is
-                # order-independent, so the result stays bit-identical for any thread count)
+            if delta > 0.0:
+                # the largest bead force on this finger, and its squeeze outwards along the closing
+                # axis (a max is order-independent: bit-identical for any thread count)
                 ey = st.gr_axes[e]
                 ti.atomic_max(st.gr_bead_squeeze[e, fi], -f.dot(ey) if fi == 0 else f.dot(ey))
+                ti.atomic_max(st.gr_bead_max[e, fi], f.norm())
             if record:
                 if delta > 0.0:
                     st.bf_force[e, i, fi] = -f

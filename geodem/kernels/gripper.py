@@ -74,11 +74,30 @@ def finger_contact(st: ti.template(), e, fi: ti.template(), p, vp, wp, radius, s
 def update_gripper(st: ti.template(), e):
     """Advance env e's gripper by one substep of its commanded motion (kinematic, velocity-driven).
 
-    A translation/rotation runs for ``gr_steps_left`` substeps; closing runs until the squeeze along
+    A translation/rotation runs for ``gr_steps_left`` substeps, or stops early when a finger meets
+    more than ``gripper.stall_force_n`` (the object's total force or one bead's); closing runs until the squeeze along
     the closing axis on either finger — the object's total force, or the largest single bead's
     (a bead trapped between finger and object carries the grip too) — reaches the force limit, or
     until the fingers are fully closed. The many small bead forces of the bed do not add up here.
     """
+    if st.gr_steps_left[e] > 0:
+        # protective stop (as an arm's): a move ends where a finger meets more than the stall force
+        # against its motion (the object's force opposing the finger's velocity) or one bead pushes it
+        # that hard; the grip itself (across the motion of a lift) does not count
+        _, ey = finger_axes(st, e)
+        stall = ti.max(st.gr_bead_max[e, 0], st.gr_bead_max[e, 1])
+        for fi in ti.static(range(2)):
+            sign = 1.0 if ti.static(fi == 0) else -1.0
+            arm = sign * 0.5 * st.gr_open[e] * ey
+            v = st.gr_vel[e] + st.gr_yaw_rate[e] * ti.Vector([-arm[1], arm[0], 0.0])
+            speed = v.norm()
+            if speed > 0.0:
+                stall = ti.max(stall, -st.gr_object_force[e, fi].dot(v) / speed)
+        if stall >= st.stall_force:
+            st.gr_steps_left[e] = 1
+            st.gr_vel[e] = ti.Vector([0.0, 0.0, 0.0])
+            st.gr_yaw_rate[e] = 0.0
+            st.gr_stalls[e] += 1
     if st.gr_steps_left[e] > 0:
         st.gr_pos[e] += st.gr_vel[e] * st.dt
         st.gr_yaw[e] += st.gr_yaw_rate[e] * st.dt
@@ -98,6 +117,7 @@ def update_gripper(st: ti.template(), e):
             st.gr_open[e] = ti.max(st.gr_open[e] + st.gr_open_rate[e] * st.dt, st.min_opening)
     for fi in ti.static(range(2)):
         st.gr_bead_squeeze[e, fi] = 0.0
+        st.gr_bead_max[e, fi] = 0.0
 
 
 @ti.func

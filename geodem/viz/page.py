@@ -17,10 +17,12 @@ _DISCRETE = 2300  # THREE.InterpolateDiscrete: an object jumps with the point cl
 
 class HtmlWindow:
     """A meshcat window without a server: ``meshcat.Visualizer(window=HtmlWindow())`` keeps every
-    command in order, and its ``static_html()`` returns them with the viewer as one page."""
+    command in order, and its ``static_html()`` returns them with the viewer as one page (``fps``:
+    the animation's, for the page's ``#frame=K``)."""
 
-    def __init__(self):
+    def __init__(self, fps: float | None = None):
         self.commands: list[bytes] = []
+        self.fps = fps
 
     def send(self, command) -> None:
         import umsgpack
@@ -28,12 +30,15 @@ class HtmlWindow:
         self.commands.append(umsgpack.packb(command.lower()))
 
     def get_scene(self) -> str:
-        return viewer_html(self.commands)
+        return viewer_html(self.commands, fps=self.fps)
 
 
-def viewer_html(commands=(), title: str = "geodem") -> str:
+def viewer_html(commands=(), title: str = "geodem", fps: float | None = None) -> str:
     """A self-contained meshcat page (the viewer script inlined) that applies ``commands`` (packed
-    meshcat commands, bytes) in order when it loads; with none, an empty viewer."""
+    meshcat commands, bytes) in order when it loads; with none, an empty viewer.
+
+    A page with an animation opens paused at a moment given in its address: ``page.html#t=1.5``
+    (seconds) or, with the animation's ``fps``, ``page.html#frame=7`` (frames count from 0)."""
     from meshcat.servers.zmqserver import VIEWER_ROOT
 
     js = (Path(VIEWER_ROOT) / "main.min.js").read_text(encoding="utf-8")
@@ -55,6 +60,12 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
   }}
 }})([
 {data}]);
+(function (fps) {{  // page.html#frame=K or #t=SECONDS: open paused there
+  const m = /(frame|t)=([0-9.]+)/.exec(location.hash), a = viewer.animator;
+  if (!m || !a.actions.length || (m[1] === "frame" && !fps)) return;
+  a.pause();
+  a.seek(m[1] === "t" ? Number(m[2]) : (Number(m[2]) + 0.5) / fps);
+}})({fps or 0});
 </script>
 </body>
 </html>
@@ -78,21 +89,23 @@ class DiscreteAnimation:
         return data
 
 
-
-def screenshot(html_path, png_path, size: tuple[int, int] = (800, 600), wait_ms: int = 3000, timeout_s: float = 120.0,
-               chromium: str | None = None) -> Path:
+def screenshot(html_path, png_path, size: tuple[int, int] = (800, 600), wait_ms: int = 3000, fragment: str = "",
+               timeout_s: float = 120.0, chromium: str | None = None) -> Path:
     """Render ``html_path`` with headless Chromium (software WebGL) after ``wait_ms`` of page time
-    and save a ``size`` (width, height in pixels) PNG at ``png_path``. Raises FileNotFoundError if
-    no Chromium is installed (Debian: ``apt-get install chromium``)."""
+    and save a ``size`` (width, height in pixels) PNG at ``png_path``; ``fragment`` is added to the
+    address (``"frame=7"``: a replay paused at frame 7). Raises FileNotFoundError if no Chromium is
+    installed (Debian: ``apt-get install chromium``)."""
     exe = chromium or shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
     if exe is None:
         raise FileNotFoundError("no chromium on PATH: install it (Debian: apt-get install chromium)")
     html_path, png_path = Path(html_path).resolve(), Path(png_path).resolve()
+    png_path.unlink(missing_ok=True)
+    url = html_path.as_uri() + (f"#{fragment}" if fragment else "")
     with tempfile.TemporaryDirectory(prefix="geodem-chromium-") as profile:
         args = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                 "--disable-component-update", "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
                 f"--virtual-time-budget={int(wait_ms)}", f"--window-size={size[0]},{size[1]}",
-                f"--screenshot={png_path}", html_path.as_uri()]
+                f"--screenshot={png_path}", url]
         out = subprocess.run(args, capture_output=True, text=True, timeout=timeout_s, env={**os.environ, "HOME": profile})
     if not png_path.exists():
         raise RuntimeError(f"chromium wrote no screenshot (exit {out.returncode}): {out.stderr[-2000:]}")

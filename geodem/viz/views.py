@@ -131,7 +131,7 @@ class Recorder:
         if not frames:
             raise ConfigError("Recorder has no frames: call capture(scene) at least once before saving")
         p, n = self._painter, len(frames)
-        vis = meshcat.Visualizer(window=HtmlWindow())
+        vis = meshcat.Visualizer(window=HtmlWindow(fps=self.fps))
         names = list(dict.fromkeys(f.object_name for f in frames if f.object_name is not None))
         p.draw_static(vis, self._scene_ref, names)
         p.place(vis, frames[-1], names)  # what shows before (or without) the animation: the last frame

@@ -1,0 +1,190 @@
+"""Success-rate tables of a method on the retrieval task, laid out like the paper's.
+
+    python -m geodem_rl.evaluate --method a2g --mode tabletop --objects train --trials 200 --json out.json
+    python -m geodem_rl.evaluate --method a2g --mode granular --noise-sweep --trials 10 --plot sweep.png
+
+Trials of one object are batched over ``--num-envs`` envs, each env running an equal share of them
+(envs that finished their share wait), so the table does not depend on which env finished first.
+Trial seeds: object k of the list uses seed ``--seed`` + 1000 k. On failure the command exits non-zero
+with the reason on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+__all__ = ["evaluate", "run_trials", "markdown_table", "main", "NOISE_SWEEP_N"]
+
+NOISE_SWEEP_N = (0.0, 0.5, 1.0, 2.0, 3.0)
+
+
+def _policy(method: str, env, checkpoint: str | None):
+    from .baselines import make_baseline
+
+    if method == "checkpoint":
+        if not checkpoint:
+            raise ValueError("--method checkpoint needs --checkpoint PATH")
+        try:
+            from .policy import load_policy
+        except ImportError as exc:  # the learning stack (train.py) provides it
+            raise ValueError("checkpoint evaluation needs geodem_rl.policy (the PPO model of geodem_rl.train)") from exc
+        return load_policy(checkpoint, env)
+    return make_baseline(method, env)
+
+
+def run_trials(env, policy, trials: int, progress=None) -> np.ndarray:
+    """Run ``trials`` episodes over the env's envs (equal shares, env e first); returns success per
+    trial (bool array, env-major order)."""
+    n = env.num_envs
+    share = np.array([trials // n + (1 if e < trials % n else 0) for e in range(n)])
+    results = [[] for _ in range(n)]
+    env.set_paused(torch.from_numpy(share == 0))
+    if hasattr(policy, "reset"):
+        policy.reset(torch.ones(n, dtype=torch.bool))
+    obs = env.get_observations()["policy"]
+    while any(len(r) < s for r, s in zip(results, share)):
+        with torch.no_grad():
+            actions = policy(obs)
+        obs_td, _, done, extras = env.step(actions)
+        obs = obs_td["policy"]
+        for e in torch.nonzero(done).flatten().tolist():
+            results[e].append(bool(extras["success"][e]))
+            if progress is not None:
+                progress.update(1)
+        if hasattr(policy, "reset"):
+            policy.reset(done)
+        env.set_paused(torch.tensor([len(r) >= s for r, s in zip(results, share)]))
+    env.set_paused(torch.zeros(n, dtype=torch.bool))
+    return np.array([x for r in results for x in r], dtype=bool)
+
+
+def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float | None = None, physics: str = "fast",
+             seed: int = 0, num_envs: int = 8, checkpoint: str | None = None, noise_levels=None, beads: int = 4000,
+             progress: bool = True) -> dict:
+    """Evaluate ``method`` (a2g, a2g-push, checkpoint) per object; returns the JSON-ready dict
+    ``{"method", "mode", "physics", "trials_per_object", "per_object", "average", ...}`` and, with
+    ``noise_levels``, ``"noise_sweep": [{"force_noise_n", "average", "per_object"}…]`` (the table
+    itself is at the first level)."""
+    from tqdm.auto import tqdm
+
+    from .config import TaskConfig, parse_objects
+    from .env import RetrievalEnv
+
+    names = parse_objects(objects)
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+        raise ValueError(f"trials = {trials!r} is out of range: allowed an integer >= 1")
+    levels = list(noise_levels) if noise_levels is not None else [force_noise_n]
+    per_level = [dict() for _ in levels]
+    t0 = time.time()
+    bar = tqdm(total=len(names) * trials * len(levels), desc=f"{method} {mode}", unit="ep", disable=not progress)
+    for k, name in enumerate(names):
+        cfg = TaskConfig(mode=mode, objects=(name,), num_envs=min(num_envs, trials), seed=seed + 1000 * k,
+                         physics=physics, beads=beads)
+        env = RetrievalEnv(cfg, progress=progress)
+        policy = _policy(method, env, checkpoint)
+        for j, level in enumerate(levels):
+            if level is not None:
+                env.cfg = replace(env.cfg, force_noise_n=float(level))
+            env.seed(cfg.seed)
+            env.reset()
+            bar.set_postfix_str(f"{name}" + (f" noise {level:g} N" if level is not None else ""))
+            per_level[j][name] = float(run_trials(env, policy, trials, bar).mean())
+    bar.close()
+    first = per_level[0]
+    out = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "per_object": first,
+           "average": float(np.mean(list(first.values()))), "force_noise_n": levels[0] if levels[0] is not None
+           else TaskConfig().force_noise_n, "seed": seed, "wall_time_s": round(time.time() - t0, 1)}
+    if noise_levels is not None:
+        out["noise_sweep"] = [{"force_noise_n": float(lv), "average": float(np.mean(list(p.values()))), "per_object": p}
+                              for lv, p in zip(levels, per_level)]
+    return out
+
+
+def markdown_table(result: dict) -> str:
+    """The per-object table as the paper lays it out: objects as columns, the average last."""
+    names = list(result["per_object"])
+    head = "| method | " + " | ".join(n.replace("_", " ") for n in names) + " | avg |"
+    rule = "|---|" + "---|" * (len(names) + 1)
+    row = f"| {result['method']} | " + " | ".join(f"{result['per_object'][n]:.2f}" for n in names) + \
+          f" | {result['average']:.2f} |"
+    return "\n".join([head, rule, row])
+
+
+def plot_sweep(results: list[dict], path: str) -> None:
+    """Average success against force noise, one line per result with a ``noise_sweep``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for r in results:
+        xs = [p["force_noise_n"] for p in r["noise_sweep"]]
+        ys = [p["average"] for p in r["noise_sweep"]]
+        ax.plot(xs, ys, "o-", label=r["method"])
+    ax.set_xlabel("force noise half-width (N)")
+    ax.set_ylabel("average success")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title(f"noise robustness ({results[0]['mode']}, {results[0]['trials_per_object']} trials/object)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Success-rate table of a method on the retrieval task.")
+    ap.add_argument("--method", choices=["a2g", "a2g-push", "checkpoint"], default="a2g")
+    ap.add_argument("--checkpoint", help="a trained policy (model_<iter>.pt) for --method checkpoint")
+    ap.add_argument("--mode", choices=["tabletop", "granular"], default="tabletop")
+    ap.add_argument("--objects", default="train", help="train, unseen, all or NAME[,NAME...]")
+    ap.add_argument("--trials", type=int, default=20, help="episodes per object")
+    ap.add_argument("--force-noise", type=float, default=None, help="half-width of the uniform force noise, N "
+                                                                    "(default 0.2, the training noise)")
+    ap.add_argument("--noise-sweep", action="store_true", help="force noise 0, 0.5, 1, 2, 3 N; writes a PNG plot")
+    ap.add_argument("--plot", default=None, help="PNG path of the sweep plot (default next to --json, or noise_sweep.png)")
+    ap.add_argument("--physics", choices=["paper", "fast"], default="fast")
+    ap.add_argument("--beads", type=int, default=4000, help="beads per env in granular mode")
+    ap.add_argument("--num-envs", type=int, default=8)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", dest="json_path", help="write the result as JSON here")
+    ap.add_argument("--markdown", help="write the table as Markdown here")
+    args = ap.parse_args(argv)
+    try:
+        import geodem
+
+        geodem.init()
+        res = evaluate(args.method, args.mode, args.objects, args.trials, args.force_noise, args.physics, args.seed,
+                       args.num_envs, args.checkpoint, NOISE_SWEEP_N if args.noise_sweep else None, args.beads)
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    table = markdown_table(res)
+    print(f"\n{args.method} on {args.mode} ({args.physics} physics, {args.trials} trials per object, "
+          f"{res['wall_time_s']:.0f} s)\n{table}")
+    if "noise_sweep" in res:
+        print("\nforce noise (N) -> average success: "
+              + ", ".join(f"{p['force_noise_n']:g}: {p['average']:.2f}" for p in res["noise_sweep"]))
+        plot = args.plot or (str(Path(args.json_path).with_suffix(".png")) if args.json_path else "noise_sweep.png")
+        plot_sweep([res], plot)
+        print(f"plot: {plot}")
+    if args.json_path:
+        Path(args.json_path).write_text(json.dumps(res, indent=2) + "\n")
+        print(f"json: {args.json_path}")
+    if args.markdown:
+        Path(args.markdown).write_text(table + "\n")
+        print(f"markdown: {args.markdown}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,238 @@
+"""The retrieval task: action/observation layout, reward, filter and noise, episode ends, partial
+resets, the gymnasium view, a scripted grasp on the table, baselines and the evaluation CLI."""
+
+import json
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import geodem_rl  # noqa: F401  (registers geodem/Retrieval-v0)
+from geodem.errors import ConfigError
+from geodem_rl.baselines import A2G
+from geodem_rl.config import TaskConfig, parse_objects
+from geodem_rl.env import RetrievalEnv
+from geodem_rl.sensing import ENTRY, History, filter_contacts, make_entry
+
+NOOP = [1.0, 1.0, 1.0, 0.0]
+
+
+@pytest.fixture(scope="module")
+def table():
+    return RetrievalEnv(TaskConfig(mode="tabletop", objects=("cube",), num_envs=3, seed=0), progress=False)
+
+
+# ------------------------------------------------------------------------------------------------
+# Pure pieces
+
+
+def test_object_grammar():
+    assert parse_objects("train")[0] == "cube" and len(parse_objects("train")) == 7
+    assert len(parse_objects("unseen")) == 6 and len(parse_objects("all")) == 13
+    assert parse_objects("cube, ball") == ("cube", "ball")
+    with pytest.raises(ConfigError, match="objects"):
+        parse_objects("cube,teapot")
+
+
+def test_filter_keeps_only_contacts_above_the_threshold_and_noise_never_fakes_one():
+    point = torch.tensor([[[0.01, 0.02, 0.03], [0.04, 0.05, 0.06]]])
+    force = torch.tensor([[[3.0, 4.0, 0.0], [0.0, 1.0, 0.0]]])  # |f| = 5 and 1
+    net = torch.tensor([[[0.0, 0.0, 0.5], [0.0, 6.0, 0.0]]])
+    p, f = filter_contacts(point, force, net, 2.0, "grouped")
+    assert torch.equal(f[0, 0], force[0, 0]) and torch.equal(p[0, 0], point[0, 0])
+    assert torch.equal(f[0, 1], torch.zeros(3)) and torch.equal(p[0, 1], torch.zeros(3))
+    p, f = filter_contacts(point, force, net, 2.0, "net")  # the net force decides and is reported
+    assert torch.equal(f[0, 0], torch.zeros(3)) and torch.equal(f[0, 1], net[0, 1])
+    gen = torch.Generator().manual_seed(0)
+    pts = point.expand(2000, 2, 3)
+    p, f = filter_contacts(pts, force.expand(2000, 2, 3), net.expand(2000, 2, 3), 2.0, "grouped", 0.01, 0.2, gen)
+    assert torch.equal(f[:, 1], torch.zeros(2000, 3))  # no contact stays exactly zero
+    dp, df = p[:, 0] - point[0, 0], f[:, 0] - force[0, 0]
+    assert dp.abs().max() <= 0.01 and dp.abs().max() > 0.009  # U[-1 cm, 1 cm]
+    assert df.abs().max() <= 0.2 + 1e-6 and df.abs().max() > 0.18 and abs(float(df.mean())) < 0.01
+
+
+def test_history_is_newest_first_and_entries_are_laid_out_as_documented():
+    h = History(2, 3)
+    p = torch.arange(12.0).reshape(2, 2, 3)
+    f = -p
+    a = torch.tensor([[1.0, 0.0, -1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    e1 = make_entry(p, f, a)
+    assert e1.shape == (2, ENTRY)
+    assert torch.equal(e1[0], torch.tensor([0, 1, 2, -0, -1, -2, 3, 4, 5, -3, -4, -5, 1, 0, -1, 0], dtype=torch.float32))
+    h.push(torch.tensor([0, 1]), e1)
+    h.push(torch.tensor([1]), e1[1:] + 100)
+    flat = h.flat()
+    assert flat.shape == (2, 3 * ENTRY)
+    assert torch.equal(flat[0, :ENTRY], e1[0]) and torch.equal(flat[0, ENTRY:], torch.zeros(2 * ENTRY))
+    assert torch.equal(flat[1, :ENTRY], e1[1] + 100) and torch.equal(flat[1, ENTRY:2 * ENTRY], e1[1])
+
+
+def test_bad_task_config_names_the_field():
+    with pytest.raises(ConfigError, match="mode"):
+        RetrievalEnv(TaskConfig(mode="sand"))
+    with pytest.raises(ConfigError, match="physics"):
+        RetrievalEnv(TaskConfig(physics="slow"))
+    with pytest.raises(ConfigError, match="num_envs"):
+        RetrievalEnv(TaskConfig(num_envs=0))
+    with pytest.raises(ConfigError, match="force_noise_n"):
+        RetrievalEnv(TaskConfig(force_noise_n=-1.0))
+
+
+# ------------------------------------------------------------------------------------------------
+# The batched env on the table
+
+
+def test_vecenv_contract_and_first_observation(table):
+    assert table.num_envs == 3 and table.num_actions == 4 and table.max_episode_length == 100
+    obs = table.get_observations()
+    assert set(obs.keys()) == {"policy", "critic"} and obs["policy"].shape == (3, 160)
+    first = obs["policy"][:, :ENTRY]
+    # the approach stopped at a pushing contact: some finger reads a force, the previous action was
+    # "forward", and older entries are zeros
+    assert (first[:, 3:6].norm(dim=1) + first[:, 9:12].norm(dim=1) > 0).all()
+    assert torch.equal(first[:, 12:16], torch.tensor([[1.0, 0, 0, 0]] * 3))
+    assert torch.equal(obs["policy"][:, ENTRY:], torch.zeros(3, 160 - ENTRY))
+    assert table.total_misses == 0
+
+
+def test_bad_actions_are_rejected(table):
+    for bad, field in (([[3.0, 1, 1, 0]] * 3, "dx"), ([[1.0, 1, 1, 2]] * 3, "G"), ([[1.0, 0.5, 1, 0]] * 3, "dy"),
+                       ([[float("nan"), 1, 1, 0]] * 3, "NaN")):
+        with pytest.raises(ConfigError, match=field):
+            table.step(torch.tensor(bad))
+    with pytest.raises(ConfigError, match="shape"):
+        table.step(torch.ones(2, 4))
+
+
+def test_reward_follows_the_distance_formula_and_moves_are_1_cm(table):
+    table.reset()
+    gp0 = table.scene.gripper_state()["pos"][:, :2].copy()
+    d0 = table.prev_dist.clone()
+    _, rew, done, _ = table.step(torch.tensor([[0.0, 1, 1, 0], [1.0, 2, 1, 0], NOOP]))
+    gp1 = table.scene.gripper_state()["pos"][:, :2]
+    np.testing.assert_allclose(gp1 - gp0, [[-0.01, 0.0], [0.0, 0.01], [0.0, 0.0]], atol=1e-5)  # f32 sums
+    d1 = torch.from_numpy(np.linalg.norm(gp1 - table.scene.object_state()["x"][:, :2], axis=1)).float()
+    expected = 20.0 * (1.0 / (d1 + 0.1) - 1.0 / (d0 + 0.1))
+    torch.testing.assert_close(rew, expected, atol=1e-4, rtol=1e-4)
+    assert not done.any()
+    obs = table.get_observations()["policy"]
+    assert torch.equal(obs[:, 12:16], torch.tensor([[-1.0, 0, 0, 0], [0.0, 1, 0, 0], [0.0, 0, 0, 0]]))
+    # the 15° rotation: yaw changes by exactly one step
+    yaw0 = table.scene.gripper_state()["yaw"].copy()
+    table.step(torch.tensor([[1.0, 1, 2, 0], [1.0, 1, 0, 0], NOOP]))
+    np.testing.assert_allclose(table.scene.gripper_state()["yaw"] - yaw0, [math.radians(15), -math.radians(15), 0],
+                               atol=1e-5)
+
+
+def test_episode_ends_on_100_steps_with_time_out(table):
+    table.reset()
+    table.episode_length_buf[:] = 98
+    _, _, done, extras = table.step(torch.tensor([NOOP] * 3))
+    assert not done.any()
+    _, rew, done, extras = table.step(torch.tensor([NOOP] * 3))
+    assert done.all() and extras["time_outs"].all()
+    ep = extras["episode"]
+    assert torch.equal(ep["length"], torch.full((3,), 100.0)) and torch.equal(ep["success"], torch.zeros(3))
+    assert (table.episode_length_buf == 0).all()  # reset themselves
+
+
+def test_scripted_grasp_of_a_known_object_succeeds_and_partial_reset_leaves_others(table):
+    """Drive env 0 straight to its (known) object and grasp: success, +800 bonus, episode over; the
+    other envs, which held still, are not reset and keep their state."""
+    table.reset()
+    sc = table.scene
+    before = {k: v.copy() for k, v in sc.object_state().items()}
+    gr_before = sc.gripper_state()["pos"].copy()
+    lengths_before = table.episode_length_buf.clone()
+    # back off 3 cm (the left or right finger touches the object), slide sideways, then forward
+    for _ in range(3):
+        table.step(torch.tensor([[0.0, 1, 1, 0], NOOP, NOOP]))
+    for axis in (1, 0):
+        for _ in range(12):
+            d = sc.object_state()["x"][0, axis] - sc.gripper_state()["pos"][0, axis]
+            if abs(d) < 0.006:
+                break
+            a = [1.0, 1.0, 1.0, 0.0]
+            a[axis] += np.sign(d)
+            table.step(torch.tensor([a, NOOP, NOOP]))
+    _, rew, done, extras = table.step(torch.tensor([[1.0, 1, 1, 1], NOOP, NOOP]))
+    assert done.tolist() == [True, False, False]
+    assert bool(extras["success"][0]) and rew[0] > 790
+    assert not extras["time_outs"][0]
+    assert float(extras["episode"]["grasp_attempted"][0]) == 1.0
+    # the others held still through every step (a no-op holds the gripper), nothing reset them
+    np.testing.assert_allclose(sc.gripper_state()["pos"][1:], gr_before[1:], atol=1e-6)
+    # (their objects only coast a few mm after the approach's push; a reset would re-place them)
+    np.testing.assert_allclose(sc.object_state()["x"][1:], before["x"][1:], atol=0.01)
+    assert (table.episode_length_buf[1:] > lengths_before[1:]).all()
+    assert table.episode_length_buf[0] == 0
+
+
+def test_same_seed_same_episodes():
+    a = RetrievalEnv(TaskConfig(mode="tabletop", objects=("cube", "ball"), num_envs=2, seed=3), progress=False)
+    b = RetrievalEnv(TaskConfig(mode="tabletop", objects=("cube", "ball"), num_envs=2, seed=3), progress=False)
+    acts = torch.tensor([[2.0, 1, 2, 0], [0.0, 2, 1, 0]])
+    for _ in range(3):
+        oa, ra, _, _ = a.step(acts)
+        ob, rb, _, _ = b.step(acts)
+        assert torch.equal(oa["policy"], ob["policy"]) and torch.equal(ra, rb)
+    assert a.scene.object_names == b.scene.object_names
+
+
+# ------------------------------------------------------------------------------------------------
+# gymnasium view, baselines, CLI
+
+
+def test_gym_view_passes_check_env():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("geodem/Retrieval-v0", mode="tabletop", object="cube", seed=0)
+    assert env.action_space == gym.spaces.MultiDiscrete([3, 3, 3, 2])
+    check_env(env.unwrapped, skip_render_check=True)
+    o1, _ = env.reset(seed=5)
+    o2, _ = env.reset(seed=5)
+    np.testing.assert_array_equal(o1, o2)
+    obs, rew, term, trunc, info = env.step(np.array([1, 1, 1, 1]))
+    assert term and not trunc and "success" in info
+
+
+def test_a2g_rotates_towards_the_contact_force_then_grasps():
+    """A contact on the left finger whose force points straight back (−x in the gripper frame): the
+    closing axis must turn by ±90° (6 steps of 15°) while the gripper moves forward, then grasp."""
+    pol = A2G(1, opening_m=0.143, finger_length_m=0.12)
+    obs = torch.zeros(1, 160)
+    # left finger frame: x towards the right finger (−y of the gripper), y = z × x = −x of the gripper
+    obs[0, 0:3] = torch.tensor([0.0, -0.014, 0.10])  # on the front of the finger
+    obs[0, 3:6] = torch.tensor([0.0, 4.0, 0.0])  # pushes the finger backwards (−x of the gripper)
+    actions = []
+    for _ in range(12):
+        a = pol(obs)
+        actions.append(a[0].tolist())
+        obs = torch.zeros(1, 160)
+        if a[0, 3] == 1:
+            break
+    assert actions[-1] == [1, 1, 1, 1]
+    turns = sum(a[2] - 1 for a in actions)
+    assert abs(turns) == 6 and all(a[2] - 1 == np.sign(turns) for a in actions[:6])
+    forward = sum(a[0] - 1 for a in actions) * 0.01
+    assert forward == pytest.approx(0.04, abs=0.011)  # 1.4 cm finger radius + 3 cm into the object
+    push = A2G(1, opening_m=0.143, finger_length_m=0.12, push_contacts=5)
+    obs[0, 0:6] = torch.tensor([0.0, -0.014, 0.10, 0.0, 4.0, 0.0])
+    assert [push(obs)[0].tolist() for _ in range(4)] == [[2, 1, 1, 0]] * 4  # pushes forward first
+    assert push(obs)[0, 2] != 1  # fifth consecutive contact: starts aligning
+
+
+def test_evaluate_cli_writes_json_and_markdown(tmp_path):
+    from geodem_rl.evaluate import main
+
+    out, md = tmp_path / "r.json", tmp_path / "r.md"
+    assert main(["--method", "a2g", "--mode", "tabletop", "--objects", "cube", "--trials", "2", "--num-envs", "2",
+                 "--json", str(out), "--markdown", str(md)]) == 0
+    res = json.loads(out.read_text())
+    assert res["method"] == "a2g" and res["mode"] == "tabletop" and res["trials_per_object"] == 2
+    assert set(res["per_object"]) == {"cube"} and 0.0 <= res["average"] <= 1.0
+    assert "| a2g |" in md.read_text()
+    assert main(["--method", "checkpoint", "--objects", "cube"]) != 0  # no --checkpoint: a clear error
