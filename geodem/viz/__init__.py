@@ -17,10 +17,11 @@ force, ending at the largest contact (``force_scale_m_per_n`` long per newton). 
 bed open: beads with y greater than it are not drawn, so that from the default camera (on the +y side)
 the object and fingers buried at that y are seen.
 
-The page opens with the camera framing the container and bed. Beads are stored as 16-bit positions
-and 8-bit colours: 9 bytes a bead a frame, 12 base64 characters (≈48 kB a frame for 4000 beads, on
-top of ≈0.85 MB for the viewer). ``max_beads`` draws a fixed random subset, ``max_frames`` keeps
-that many evenly spaced frames of those captured.
+The page opens with the camera framing the container and bed; ``page.html#frame=K`` opens a replay
+paused at frame K. Beads are stored as 16-bit positions and 8-bit colours: 9 bytes a bead a frame,
+12 base64 characters; with ≈2 kB of animation keys a frame of 4000 beads is ≈50 kB, on top of
+0.85 MB for the viewer and 0.04 MB for the meshes. ``max_beads`` draws a fixed random subset,
+``max_frames`` keeps that many evenly spaced frames of those captured.
 """
 
 from .draw import bead_colors

@@ -106,8 +106,6 @@ def matrix(rotation=None, translation=(0.0, 0.0, 0.0), scale=1.0) -> np.ndarray:
     return m
 
 
-
-
 @dataclass
 class Frame:
     """What one frame draws: beads (quantised, coloured), object name and pose, finger and arrow poses."""
@@ -117,7 +115,7 @@ class Frame:
     object_name: str | None
     object_pose: np.ndarray | None  # (4, 4) body -> world
     fingers: np.ndarray | None  # (2, 4, 4) finger frame -> world
-    arrows: np.ndarray | None  # (2, 4, 4) unit arrow -> world (scaled by its length)
+    arrows: np.ndarray | None  # (2, 4, 4) unit arrow -> world (z scaled to its length in m)
 
 
 class Painter:
@@ -143,6 +141,7 @@ class Painter:
         self.forces = forces and self.has_gripper
         self.force_scale = float(force_scale_m_per_n)
         self.radius = cfg.bed.bead_radius_m
+        self.finger_radius, self.finger_length = cfg.gripper.finger_radius_m, cfg.gripper.finger_length_m
         self.container = np.array([cfg.bed.container_x_m, cfg.bed.container_y_m, cfg.bed.container_height_m])
         # quantisation box: the container with room above it for what is lifted out
         self.box_lo = np.array([-0.05, -0.05, -0.05])
@@ -185,11 +184,11 @@ class Painter:
             f.fingers = np.stack([matrix(axes[e, k].T, origins[e, k]) for k in range(2)])
         if self.forces:
             tac = scene.tactile()
-            g = scene.config.gripper
             f.arrows = np.empty((2, 4, 4))
+            tip = np.array([0.0, 0.0, self.finger_length - self.finger_radius])
             for k in range(2):
                 rot = axes[e, k].T
-                head = tac["point"][e, k] if tac["count"][e, k] > 0 else np.array([0.0, 0.0, g.finger_length_m - g.finger_radius_m])
+                head = tac["point"][e, k] if tac["count"][e, k] > 0 else tip
                 net = rot @ tac["net"][e, k]
                 length = float(np.linalg.norm(net)) * self.force_scale
                 d = net / np.linalg.norm(net) if length > 1e-6 else np.array([0.0, 0.0, 1.0])
@@ -206,7 +205,7 @@ class Painter:
 
     def camera(self, aspect: float = 4.0 / 3.0, margin: float = 1.04) -> tuple[np.ndarray, np.ndarray]:
         """Target and camera position (m): looking along -camera_direction, the container up to the
-        bed top (or the gripper's palm, if higher) just fits the view of ``aspect`` (width / height)."""
+        bed top just fits a view of ``aspect`` (width / height) with ``margin`` to spare."""
         top = max(self.bed_top, 0.05)
         lo, hi = np.zeros(3), np.array([self.container[0], self.container[1], top])
         target = 0.5 * (lo + hi)
@@ -219,8 +218,8 @@ class Painter:
         need = corners @ u + margin * np.maximum(np.abs(corners @ right) / (tan_v * aspect), np.abs(corners @ up) / tan_v)
         return target, target + float(need.max()) * u
 
-    def draw_static(self, vis, scene, object_names) -> None:
-        """Background, camera, floor, container edges, object meshes (one node per name), fingers, arrows."""
+    def draw_static(self, vis) -> None:
+        """Background, camera, floor, container edges, fingers and force arrows."""
         mg = _geometry()
         vis["/Axes"].set_property("visible", False)
         vis["/Grid"].set_property("visible", False)
@@ -234,7 +233,7 @@ class Painter:
         cam = vis["/Cameras/default/rotated/<object>"]
         cam.set_property("position", [float(rel[0]), float(rel[2]), float(-rel[1])])
         cam.set_property("fov", _FOV_DEG)
-        cx, cy, cz = self.container
+        cx, cy = self.container[:2]
         vis["geodem/floor"].set_object(mg.Box([cx, cy, 0.004]), mg.MeshLambertMaterial(color=_COLORS["floor"]))
         vis["geodem/floor"].set_transform(matrix(translation=(0.5 * cx, 0.5 * cy, -0.002)))
         h = max(self.bed_top, 0.05)
@@ -243,18 +242,21 @@ class Painter:
         segs += [np.r_[p, z] for z in (0.0, h) for i in range(4) for p in (c[i], c[(i + 1) % 4])]  # rims
         vis["geodem/container"].set_object(mg.LineSegments(mg.PointsGeometry(np.array(segs, np.float32).T),
                                                            mg.LineBasicMaterial(color=_COLORS["edges"])))
-        for name in object_names:
-            vis[f"geodem/object/{name}"].set_object(_trimesh_geometry(scene.shape(name).mesh),
-                                                    mg.MeshLambertMaterial(color=_COLORS["object"]))
         if self.has_gripper:
-            g = scene.config.gripper
-            capsule = _trimesh_geometry(_capsule(g.finger_radius_m, g.finger_length_m))
+            capsule = _trimesh_geometry(_capsule(self.finger_radius, self.finger_length))
             for k in range(2):
                 vis[f"geodem/finger/{k}"].set_object(capsule, mg.MeshLambertMaterial(color=_COLORS["finger"]))
         if self.forces:
             arrow = _trimesh_geometry(_arrow())
             for k in range(2):
                 vis[f"geodem/force/{k}"].set_object(arrow, mg.MeshLambertMaterial(color=_COLORS["force"]))
+
+    def draw_objects(self, vis, meshes: dict) -> None:
+        """Each object's mesh (``{name: trimesh in the body frame}``), one node per name."""
+        mg = _geometry()
+        for name, mesh in meshes.items():
+            vis[f"geodem/object/{name}"].set_object(_trimesh_geometry(mesh),
+                                                    mg.MeshLambertMaterial(color=_COLORS["object"]))
 
     def place(self, vis, f: Frame, shown_objects) -> None:
         """Set the transforms of frame ``f`` (live view): object, fingers, arrows."""

@@ -32,7 +32,7 @@ class LiveView:
         self.vis = meshcat.Visualizer()
         self._proc = self.vis.window.server_proc
         self._objects: list[str] = []
-        self._painter.draw_static(self.vis, scene, [])
+        self._painter.draw_static(self.vis)
         self.update(scene)
 
     @property
@@ -46,7 +46,7 @@ class LiveView:
         f = p.frame(scene)
         if f.object_name is not None and f.object_name not in self._objects:
             self._objects.append(f.object_name)
-            p.draw_static(self.vis, scene, [f.object_name])
+            p.draw_objects(self.vis, {f.object_name: scene.shape(f.object_name).mesh})
         cloud, placement = p.cloud(f)
         self.vis["geodem/beads"].set_object(cloud)
         self.vis["geodem/beads"].set_transform(placement)
@@ -99,9 +99,9 @@ class Recorder:
         if not (isinstance(fps, (int, float)) and np.isfinite(fps) and fps > 0):
             raise ConfigError(f"fps = {fps!r} is out of range: allowed a finite number > 0")
         self._painter = Painter(scene, env, **{**DEFAULTS, **options})
-        self._scene_ref = scene  # meshes of the objects are read from it at save
         self.max_frames, self.fps = max_frames, float(fps)
         self.frames: list[Frame] = []
+        self._meshes: dict = {}  # object name -> body-frame mesh, of the objects seen
 
     def __len__(self) -> int:
         """Frames captured."""
@@ -114,7 +114,10 @@ class Recorder:
 
     def capture(self, scene) -> None:
         """Record the scene as it is now as the next frame."""
-        self.frames.append(self._painter.frame(scene))
+        f = self._painter.frame(scene)
+        if f.object_name is not None and f.object_name not in self._meshes:
+            self._meshes[f.object_name] = scene.shape(f.object_name).mesh
+        self.frames.append(f)
 
     def _kept(self) -> list[Frame]:
         n = len(self.frames)
@@ -133,7 +136,8 @@ class Recorder:
         p, n = self._painter, len(frames)
         vis = meshcat.Visualizer(window=HtmlWindow(fps=self.fps))
         names = list(dict.fromkeys(f.object_name for f in frames if f.object_name is not None))
-        p.draw_static(vis, self._scene_ref, names)
+        p.draw_static(vis)
+        p.draw_objects(vis, {name: self._meshes[name] for name in names})
         p.place(vis, frames[-1], names)  # what shows before (or without) the animation: the last frame
         anim = Animation(default_framerate=self.fps)
         for k, f in enumerate(frames):

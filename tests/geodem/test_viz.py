@@ -146,3 +146,21 @@ def test_options_and_frames(scene):
     assert 0 < len(rgb) <= 50 and len(rgb) == len(rec.frames[0].q_pos)
     assert (rgb.max(axis=1) - rgb.min(axis=1) >= 30).all()  # saturated, never grey
     assert len(rec.html()) < 1.2e6
+
+
+@pytest.mark.slow
+def test_replay_episode_example(tmp_path):
+    """examples/replay_episode.py on a small bed: a page with one frame per action step, and its figures
+    (slow: ~10 s of simulation, plus ~35 s of Taichi compilation for its bed bank when not cached)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "examples" / "replay_episode.py"
+    spec = importlib.util.spec_from_file_location("replay_episode", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    res = mod.run(tmp_path / "ep.html", beads=300, forward=2, max_frames=10, progress=False)
+    steps = res["steps"]
+    assert res["captured"] == 1 + sum(steps.values()) and res["frames"] == 10
+    assert steps["swing"] == 6 and steps["lift"] == 15 and 1 <= steps["forward"] <= 2
+    assert res["bytes"] == (tmp_path / "ep.html").stat().st_size and 0 < res["bytes_per_frame"] < 20_000
