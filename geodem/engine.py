@@ -104,6 +104,7 @@ class BeadEngine:
         self.min_opening = 2.0 * g.finger_radius_m
         self.force_limit = g.force_limit_n
         self.stall_force = g.stall_force_n
+        self.max_opening = g.max_opening_m
         rf = g.finger_radius_m
         pr = cfg.pairs
         # Objects are far heavier than beads (m* = m_bead); fingers are kinematic (m* = m_bead).

@@ -91,7 +91,9 @@ def update_gripper(st: ti.template(), e):
             arm = sign * 0.5 * st.gr_open[e] * ey
             v = st.gr_vel[e] + st.gr_yaw_rate[e] * ti.Vector([-arm[1], arm[0], 0.0])
             speed = v.norm()
-            if speed > 0.0:
+            if st.gr_open[e] >= st.max_opening - 1e-6:  # open: any object force (a wedged object too)
+                stall = ti.max(stall, st.gr_object_force[e, fi].norm())
+            elif speed > 0.0:  # holding: the grip is across the motion, only what opposes it counts
                 stall = ti.max(stall, -st.gr_object_force[e, fi].dot(v) / speed)
         if stall >= st.stall_force:
             st.gr_steps_left[e] = 1
