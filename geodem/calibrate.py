@@ -29,12 +29,15 @@ CALIBRATION_TRAJECTORY: tuple[tuple[float, float, float], ...] = (
 )
 
 
-def calibration_scene_config(seed: int = 0, bed: BedConfig | None = None, sim: SimConfig | None = None) -> SceneConfig:
-    """The default bed (PHYSICS.md), settled around the inserted gripper, one env, no object."""
-    bed = bed or BedConfig()
-    bed = replace(bed, initial="settled", bank_size=1, gripper_inserted=True)
-    sim = replace(sim or SimConfig(), num_envs=1, seed=seed)
-    return SceneConfig(bed=bed, sim=sim, gripper=GripperConfig(enabled=True))
+def calibration_scene_config(seed: int = 0, bed: BedConfig | None = None, sim: SimConfig | None = None,
+                             base: SceneConfig | None = None) -> SceneConfig:
+    """The default bed (PHYSICS.md) — or ``base``'s materials, bed, time step and gripper (a task
+    preset) — settled around the inserted gripper, one env, no object."""
+    base = base or SceneConfig()
+    bed = replace(bed or base.bed, initial="settled", bank_size=1, gripper_inserted=True)
+    sim = replace(sim or base.sim, num_envs=1, seed=seed)
+    return replace(base, bed=bed, sim=sim, gripper=replace(base.gripper, enabled=True),
+                   objects=replace(base.objects, shapes=()))
 
 
 def drag(scene, trajectory, env: int = 0, quantity: str = "grouped", progress: bool = False) -> np.ndarray:
@@ -54,11 +57,12 @@ def drag(scene, trajectory, env: int = 0, quantity: str = "grouped", progress: b
 
 
 def calibrate(seed: int = 0, quantity: str = "grouped", trajectory=CALIBRATION_TRAJECTORY, bed: BedConfig | None = None,
-              sim: SimConfig | None = None, progress: bool = True) -> dict:
-    """Calibrate the threshold on a bed (default: PHYSICS.md's); returns the figures as a dict."""
+              sim: SimConfig | None = None, progress: bool = True, base: SceneConfig | None = None) -> dict:
+    """Calibrate the threshold on a bed (default: PHYSICS.md's; ``base``: a preset's scene config);
+    returns the figures as a dict."""
     from .scene import Scene
 
-    scene = Scene(calibration_scene_config(seed, bed, sim), progress=progress)
+    scene = Scene(calibration_scene_config(seed, bed, sim, base), progress=progress)
     forces = drag(scene, trajectory, quantity=quantity, progress=progress)
     max_force = float(forces.max())
     return {

@@ -6,10 +6,11 @@ contact on five consecutive steps (until then it keeps pushing forward).
 
 Where the paper is silent we chose, keeping it simple:
 - The contact is the newest observation entry; if both fingers feel one, the larger force wins.
-- The object's centre is estimated 3 cm behind the contact point, against the contact force
-  (``object_depth_m``); the gripper also translates there, in 1 cm steps per axis, while it rotates
-  in 15° steps (both in the same actions), then grasps. Without the translation the object, which
-  lies ahead of one finger, would never be between the fingers.
+- The rotation pivots about the touching finger (rotation steps about the gripper centre plus
+  1 cm translation steps that keep that finger in place, as far as 1 cm per axis allows), in the
+  direction that swings the other finger round in front of the object: the object, which lay ahead
+  of the touching finger, ends up between the fingers with the closing axis along the force. Then
+  the gripper closes. Large objects get in the way of the swinging finger (as in the paper).
 - The plan is made once, at the triggering contact, and executed open loop; the gripper's pose is
   dead-reckoned from the policy's own actions (the episode start is the origin of its frame).
 - Before any contact it pushes forward (+1 cm along x).
@@ -33,14 +34,16 @@ class A2G:
     contacts on one finger before aligning (1: A2G, 5: A2G-push)."""
 
     def __init__(self, num_envs: int, opening_m: float, finger_length_m: float, push_contacts: int = 1,
-                 object_depth_m: float = 0.03, step_m: float = 0.01, step_rad: float = math.radians(15.0)):
+                 step_m: float = 0.01, step_rad: float = math.radians(15.0)):
         self.n = num_envs
         self.opening, self.length = opening_m, finger_length_m
-        self.push_contacts, self.depth = push_contacts, object_depth_m
+        self.push_contacts = push_contacts
         self.step_m, self.step_rad = step_m, step_rad
         self.pose = np.zeros((num_envs, 3))  # x, y, yaw since the policy took over (m, m, rad)
         self.streak = np.zeros((num_envs, 2), dtype=np.int64)
-        self.plan = np.full((num_envs, 3), np.nan)  # remaining dx, dy (m) and rotation steps
+        self.plan = np.full((num_envs, 3), np.nan)  # [unused, unused, rotation steps left]; NaN: no plan
+        self.pivot = np.zeros((num_envs, 2))  # the touching finger's centre when the plan was made, m
+        self.start = np.zeros((num_envs, 3))  # pose when the plan was made
 
     @classmethod
     def for_env(cls, env, push_contacts: int = 1) -> "A2G":
@@ -64,14 +67,28 @@ class A2G:
         return point, force / max(np.linalg.norm(force), 1e-9)
 
     def _make_plan(self, e: int, entry: np.ndarray, k: int) -> None:
-        point, u = self._contact_in_gripper(entry, k)
-        centre = point - self.depth * u  # into the object, against the force on the finger
+        _, u = self._contact_in_gripper(entry, k)
         x, y, yaw = self.pose[e]
         c, s = math.cos(yaw), math.sin(yaw)
-        target = np.array([x + c * centre[0] - s * centre[1], y + s * centre[0] + c * centre[1]])
         u_world = math.atan2(s * u[0] + c * u[1], c * u[0] - s * u[1])
-        turn = (u_world - math.pi / 2 - yaw + math.pi / 2) % math.pi - math.pi / 2  # closing axis ∥ u, nearest
-        self.plan[e] = (target[0] - x, target[1] - y, round(turn / self.step_rad))
+        # closing axis (yaw + 90°) onto the force line; the left finger (k = 0) turns counter-clockwise
+        # by (0°, 180°), the right one clockwise, so that the other finger swings round in front
+        turn = (u_world - math.pi / 2 - yaw) % math.pi
+        if k == 1:
+            turn -= math.pi
+        steps = int(round(turn / self.step_rad))
+        sign = 1.0 if k == 0 else -1.0
+        pivot = np.array([x - s * sign * 0.5 * self.opening, y + c * sign * 0.5 * self.opening])
+        self.pivot[e] = pivot
+        self.start[e] = (x, y, yaw)
+        self.plan[e] = (0.0, 0.0, steps)
+
+    def _target(self, e: int, turned: float) -> np.ndarray:
+        """Gripper centre that keeps the pivot finger in place after turning by ``turned`` rad."""
+        x0, y0, _ = self.start[e]
+        r = np.array([x0, y0]) - self.pivot[e]
+        c, s = math.cos(turned), math.sin(turned)
+        return self.pivot[e] + np.array([c * r[0] - s * r[1], s * r[0] + c * r[1]])
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         """Actions (E, 4) as class indices (floats) for observations (E, h·16)."""
@@ -89,14 +106,16 @@ class A2G:
             if np.isnan(self.plan[e, 0]):
                 step = np.array([1.0, 0.0, 0.0, 0.0])  # push forward
             else:
-                dx, dy, rot = self.plan[e]
-                sx = np.sign(dx) if abs(dx) > 0.5 * self.step_m else 0.0
-                sy = np.sign(dy) if abs(dy) > 0.5 * self.step_m else 0.0
+                rot = self.plan[e, 2]
                 sr = np.sign(rot)
+                turned = self.pose[e, 2] + sr * self.step_rad - self.start[e, 2]
+                err = self._target(e, turned) - self.pose[e, :2]
+                sx = np.sign(err[0]) if abs(err[0]) > 0.5 * self.step_m else 0.0
+                sy = np.sign(err[1]) if abs(err[1]) > 0.5 * self.step_m else 0.0
                 if sx == sy == sr == 0:
-                    out[e] = (1, 1, 1, 1)  # aligned and centred: grasp
+                    out[e] = (1, 1, 1, 1)  # aligned, the pivot finger back in place: grasp
                     continue
-                self.plan[e] = (dx - sx * self.step_m, dy - sy * self.step_m, rot - sr)
+                self.plan[e, 2] = rot - sr
                 step = np.array([sx, sy, sr, 0.0])
             self.pose[e] += (step[0] * self.step_m, step[1] * self.step_m, step[2] * self.step_rad)
             out[e] = step + (1.0, 1.0, 1.0, 0.0)

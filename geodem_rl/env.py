@@ -73,6 +73,7 @@ class RetrievalEnv(VecEnv):
         self.total_misses = 0
         self.episodes_started = torch.zeros(self.num_envs, dtype=torch.long)
         self.auto_reset = True  # finished envs start their next episode inside step() (rsl-rl's contract)
+        self.on_episode_end = None  # optional callback(env_ids) before finished envs are reset (viewers)
         self._reset_envs(np.arange(self.num_envs))
 
     # ----------------------------------------------------------------------------------------------
@@ -129,6 +130,8 @@ class RetrievalEnv(VecEnv):
                 "approach_misses": self.misses[done_ids].clone(),
             }
             extras["success"] = success.clone()
+            if self.on_episode_end is not None:
+                self.on_episode_end(done_ids.numpy())  # the final state, before the reset replaces it
             if self.auto_reset:
                 self._reset_envs(done_ids.numpy())
         return self.get_observations(), rew, done, extras

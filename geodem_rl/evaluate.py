@@ -2,6 +2,7 @@
 
     python -m geodem_rl.evaluate --method a2g --mode tabletop --objects train --trials 200 --json out.json
     python -m geodem_rl.evaluate --method a2g --mode granular --noise-sweep --trials 10 --plot sweep.png
+    python -m geodem_rl.evaluate --objects cube --trials 1 --replay replay.html   # or --live (meshcat URL)
 
 Trials of one object are batched over ``--num-envs`` envs, each env running an equal share of them
 (envs that finished their share wait), so the table does not depend on which env finished first.
@@ -21,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-__all__ = ["evaluate", "run_trials", "markdown_table", "main", "NOISE_SWEEP_N"]
+__all__ = ["evaluate", "run_trials", "markdown_table", "main", "NOISE_SWEEP_N", "Watch"]
 
 NOISE_SWEEP_N = (0.0, 0.5, 1.0, 2.0, 3.0)
 
@@ -40,7 +41,50 @@ def _policy(method: str, env, checkpoint: str | None):
     return make_baseline(method, env)
 
 
-def run_trials(env, policy, trials: int, progress=None) -> np.ndarray:
+class Watch:
+    """Views of env 0 during an evaluation: ``replay`` (an HTML path) records its first episode, one
+    frame per action step plus the final, lifted state; ``live`` streams every step to meshcat."""
+
+    def __init__(self, replay: str | None = None, live: bool = False):
+        self.replay, self.live = replay, live
+        self.recorder = self.view = None
+        self.recording = False
+
+    def start(self, env) -> None:
+        from geodem import viz
+
+        sc = env.scene
+        section = float(sc.object_state()["x"][0, 1]) if env.cfg.mode == "granular" else None
+        if self.replay and self.recorder is None:
+            self.recorder = viz.Recorder(sc, env=0, section=section)
+            self.recorder.capture(sc)
+            self.recording = True
+            env.on_episode_end = self._ended
+        if self.live and self.view is None:
+            self.view = viz.LiveView(sc, env=0)
+            print(f"live view: {self.view.url}", flush=True)
+
+    def _ended(self, ids) -> None:
+        if self.recording and 0 in ids:
+            self.recorder.capture(self._scene)
+            self.recording = False
+
+    def step(self, env) -> None:
+        self._scene = env.scene
+        if self.recording:
+            self.recorder.capture(env.scene)
+        if self.view is not None:
+            self.view.update(env.scene)
+
+    def finish(self) -> None:
+        if self.recorder is not None and len(self.recorder):
+            size = self.recorder.save(self.replay)
+            print(f"replay: {self.replay} ({size / 1e6:.1f} MB, {len(self.recorder)} frames)", flush=True)
+        if self.view is not None:
+            self.view.close()
+
+
+def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = None) -> np.ndarray:
     """Run ``trials`` episodes over the env's envs (equal shares, env e first); returns success per
     trial (bool array, env-major order)."""
     n = env.num_envs
@@ -50,10 +94,15 @@ def run_trials(env, policy, trials: int, progress=None) -> np.ndarray:
     if hasattr(policy, "reset"):
         policy.reset(torch.ones(n, dtype=torch.bool))
     obs = env.get_observations()["policy"]
+    if watch is not None:
+        watch.start(env)
+        watch._scene = env.scene
     while any(len(r) < s for r, s in zip(results, share)):
         with torch.no_grad():
             actions = policy(obs)
         obs_td, _, done, extras = env.step(actions)
+        if watch is not None:
+            watch.step(env)
         obs = obs_td["policy"]
         for e in torch.nonzero(done).flatten().tolist():
             results[e].append(bool(extras["success"][e]))
@@ -68,7 +117,7 @@ def run_trials(env, policy, trials: int, progress=None) -> np.ndarray:
 
 def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float | None = None, physics: str = "fast",
              seed: int = 0, num_envs: int = 8, checkpoint: str | None = None, noise_levels=None, beads: int = 4000,
-             progress: bool = True) -> dict:
+             progress: bool = True, watch: Watch | None = None) -> dict:
     """Evaluate ``method`` (a2g, a2g-push, checkpoint) per object; returns the JSON-ready dict
     ``{"method", "mode", "physics", "trials_per_object", "per_object", "average", ...}`` and, with
     ``noise_levels``, ``"noise_sweep": [{"force_noise_n", "average", "per_object"}…]`` (the table
@@ -96,7 +145,10 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
             env.seed(cfg.seed)
             env.reset()
             bar.set_postfix_str(f"{name}" + (f" noise {level:g} N" if level is not None else ""))
-            per_level[j][name] = float(run_trials(env, policy, trials, bar).mean())
+            first = watch if (k == 0 and j == 0) else None
+            per_level[j][name] = float(run_trials(env, policy, trials, bar, first).mean())
+            if first is not None:
+                first.finish()
     bar.close()
     first = per_level[0]
     out = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "per_object": first,
@@ -156,6 +208,8 @@ def main(argv=None) -> int:
     ap.add_argument("--beads", type=int, default=4000, help="beads per env in granular mode")
     ap.add_argument("--num-envs", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--replay", help="record env 0's first episode as a self-contained HTML replay here")
+    ap.add_argument("--live", action="store_true", help="stream env 0 to meshcat (prints the URL) while evaluating")
     ap.add_argument("--json", dest="json_path", help="write the result as JSON here")
     ap.add_argument("--markdown", help="write the table as Markdown here")
     args = ap.parse_args(argv)
@@ -164,7 +218,8 @@ def main(argv=None) -> int:
 
         geodem.init()
         res = evaluate(args.method, args.mode, args.objects, args.trials, args.force_noise, args.physics, args.seed,
-                       args.num_envs, args.checkpoint, NOISE_SWEEP_N if args.noise_sweep else None, args.beads)
+                       args.num_envs, args.checkpoint, NOISE_SWEEP_N if args.noise_sweep else None, args.beads,
+                       watch=Watch(args.replay, args.live) if (args.replay or args.live) else None)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

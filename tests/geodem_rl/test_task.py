@@ -201,24 +201,25 @@ def test_gym_view_passes_check_env():
 
 def test_a2g_rotates_towards_the_contact_force_then_grasps():
     """A contact on the left finger whose force points straight back (−x in the gripper frame): the
-    closing axis must turn by ±90° (6 steps of 15°) while the gripper moves forward, then grasp."""
+    closing axis must turn onto the force line, +90° (6 steps of 15°, counter-clockwise so the right
+    finger swings round in front), pivoting about the left finger (its centre stays put: the gripper
+    centre ends 7.15 cm forward and 7.15 cm left), then grasp."""
     pol = A2G(1, opening_m=0.143, finger_length_m=0.12)
     obs = torch.zeros(1, 160)
     # left finger frame: x towards the right finger (−y of the gripper), y = z × x = −x of the gripper
     obs[0, 0:3] = torch.tensor([0.0, -0.014, 0.10])  # on the front of the finger
     obs[0, 3:6] = torch.tensor([0.0, 4.0, 0.0])  # pushes the finger backwards (−x of the gripper)
     actions = []
-    for _ in range(12):
+    for _ in range(20):
         a = pol(obs)
         actions.append(a[0].tolist())
         obs = torch.zeros(1, 160)
         if a[0, 3] == 1:
             break
     assert actions[-1] == [1, 1, 1, 1]
-    turns = sum(a[2] - 1 for a in actions)
-    assert abs(turns) == 6 and all(a[2] - 1 == np.sign(turns) for a in actions[:6])
-    forward = sum(a[0] - 1 for a in actions) * 0.01
-    assert forward == pytest.approx(0.04, abs=0.011)  # 1.4 cm finger radius + 3 cm into the object
+    assert sum(a[2] - 1 for a in actions) == 6 and all(a[2] == 2 for a in actions[:6])
+    assert sum(a[0] - 1 for a in actions) * 0.01 == pytest.approx(0.0715, abs=0.006)
+    assert sum(a[1] - 1 for a in actions) * 0.01 == pytest.approx(0.0715, abs=0.006)
     push = A2G(1, opening_m=0.143, finger_length_m=0.12, push_contacts=5)
     obs[0, 0:6] = torch.tensor([0.0, -0.014, 0.10, 0.0, 4.0, 0.0])
     assert [push(obs)[0].tolist() for _ in range(4)] == [[2, 1, 1, 0]] * 4  # pushes forward first
@@ -228,9 +229,14 @@ def test_a2g_rotates_towards_the_contact_force_then_grasps():
 def test_evaluate_cli_writes_json_and_markdown(tmp_path):
     from geodem_rl.evaluate import main
 
-    out, md = tmp_path / "r.json", tmp_path / "r.md"
+    out, md, replay = tmp_path / "r.json", tmp_path / "r.md", tmp_path / "r.html"
     assert main(["--method", "a2g", "--mode", "tabletop", "--objects", "cube", "--trials", "2", "--num-envs", "2",
-                 "--json", str(out), "--markdown", str(md)]) == 0
+                 "--json", str(out), "--markdown", str(md), "--replay", str(replay)]) == 0
+    from geodem.viz import viewer_html
+
+    page = replay.read_text()
+    assert page.lstrip().lower().startswith("<!doctype html")
+    assert len(page) > len(viewer_html()) + 5000  # the viewer plus the episode's scene and frames
     res = json.loads(out.read_text())
     assert res["method"] == "a2g" and res["mode"] == "tabletop" and res["trials_per_object"] == 2
     assert set(res["per_object"]) == {"cube"} and 0.0 <= res["average"] <= 1.0
