@@ -240,11 +240,31 @@ class RetrievalEnv(VecEnv):
                 sc.set_gripper([e], (st["pos"][e, 0], st["pos"][e, 1], top), float(st["yaw"][e]))
         else:
             name = cfg.objects[k]
-            layout = make_layout(side, self._rng, (name,), {name: sc.shape(name)}, {name: sc._clumps[name]},
-                                 sc.config.objects.sphere_radius_m, self._box, self._g.max_opening_m, cfg.layout)
             sc.reset([e])
-            sc.set_object([e], name, layout.object_pos, layout.object_quat)
-            sc.set_gripper([e], layout.gripper_pos, layout.gripper_yaw)
+            for _ in range(50):  # a long object at some yaws would start inside a finger or a wall: draw again
+                layout = make_layout(side, self._rng, (name,), {name: sc.shape(name)}, {name: sc._clumps[name]},
+                                     sc.config.objects.sphere_radius_m, self._box, self._g.max_opening_m, cfg.layout)
+                sc.set_object([e], name, layout.object_pos, layout.object_quat)
+                sc.set_gripper([e], layout.gripper_pos, layout.gripper_yaw)
+                if self._placement_ok(e):
+                    break
+
+    def _placement_ok(self, e: int, gap_m: float = 0.003) -> bool:
+        """Whether env e's object clears both fingers (clump spheres vs capsules) and the walls by ``gap_m``."""
+        centres, rc = self.scene.clump_spheres(e)
+        lo = rc + gap_m
+        if (centres[:, :2] < lo).any() or (centres[:, 0] > self._box[0] - lo).any() or \
+                (centres[:, 1] > self._box[1] - lo).any():
+            return False
+        origins, axes = self.scene.finger_frames()
+        for k in range(2):
+            base, tip_dir = origins[e, k], axes[e, k, 2]  # the finger axis runs from the base towards the tip
+            length = self._g.finger_length_m - self._g.finger_radius_m
+            t = np.clip((centres - base) @ tip_dir, 0.0, length)
+            d = np.linalg.norm(centres - (base + t[:, None] * tip_dir), axis=1)
+            if (d < rc + self._g.finger_radius_m + gap_m).any():
+                return False
+        return True
 
     def _reset_envs(self, ids: np.ndarray) -> None:
         """New episodes in envs ``ids``: draw, approach until the first pushing contact (re-drawing

@@ -242,3 +242,13 @@ def test_evaluate_cli_writes_json_and_markdown(tmp_path):
     assert set(res["per_object"]) == {"cube"} and 0.0 <= res["average"] <= 1.0
     assert "| a2g |" in md.read_text()
     assert main(["--method", "checkpoint", "--objects", "cube"]) != 0  # no --checkpoint: a clear error
+
+
+def test_table_layouts_of_long_objects_start_clear_of_fingers_and_walls():
+    env = RetrievalEnv(TaskConfig(mode="tabletop", objects=("l_shape",), num_envs=1, seed=0), progress=False)
+    for _ in range(10):
+        env._draw(0)
+        assert env._placement_ok(0)
+    x = env.scene.gripper_state()["pos"][0]
+    env.scene.set_object([0], "l_shape", (x[0], x[1] + 0.0715, 0.03))  # through the left finger
+    assert not env._placement_ok(0)
