@@ -75,10 +75,11 @@ def update_gripper(st: ti.template(), e):
     """Advance env e's gripper by one substep of its commanded motion (kinematic, velocity-driven).
 
     A translation/rotation runs for ``gr_steps_left`` substeps, or stops early when a finger meets
-    more than ``gripper.stall_force_n`` (the object's total force or one bead's); closing runs until the squeeze along
-    the closing axis on either finger — the object's total force, or the largest single bead's
-    (a bead trapped between finger and object carries the grip too) — reaches the force limit, or
-    until the fingers are fully closed. The many small bead forces of the bed do not add up here.
+    more than ``gripper.stall_force_n`` (the object's total force or one bead's); closing runs until
+    the object's squeeze along the closing axis on either finger reaches the force limit, or until
+    the fingers are fully closed. While a single bead is squeezed at the limit (trapped between finger
+    and object) the fingers hold still — force control, as the real gripper's — and go on closing
+    once it has slipped away, so the kinematic finger never crushes it.
     """
     if st.gr_steps_left[e] > 0:
         # protective stop (as an arm's): a move ends where a finger meets more than the stall force
@@ -111,11 +112,11 @@ def update_gripper(st: ti.template(), e):
     if st.gr_closing[e]:
         _, ey = finger_axes(st, e)
         grip = ti.max(st.gr_object_force[e, 0].dot(ey), -st.gr_object_force[e, 1].dot(ey))
-        grip = ti.max(grip, ti.max(st.gr_bead_squeeze[e, 0], st.gr_bead_squeeze[e, 1]))
+        bead = ti.max(st.gr_bead_squeeze[e, 0], st.gr_bead_squeeze[e, 1])
         if grip >= st.force_limit or st.gr_open[e] <= st.min_opening:
             st.gr_closing[e] = 0
             st.gr_open_rate[e] = 0.0
-        else:
+        elif bead < st.force_limit:  # a trapped bead at the limit: hold (force control) until it escapes
             st.gr_open[e] = ti.max(st.gr_open[e] + st.gr_open_rate[e] * st.dt, st.min_opening)
     for fi in ti.static(range(2)):
         st.gr_bead_squeeze[e, fi] = 0.0
