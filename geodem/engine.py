@@ -468,7 +468,7 @@ class BeadEngine:
                        f"{self.max_nbr_clump} (up to {count}); raise objects.max_neighbors to at least {count}")
         else:
             msg = "the CPU workers lost each other at a barrier (more workers than free cores?)"
-        raise SimulationError(msg)
+        raise SimulationError(msg, env=None if code == ERR_BARRIER else e)
 
     def _clear_guards(self) -> None:
         self.err_code[None] = 0

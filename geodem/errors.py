@@ -8,4 +8,9 @@ class ConfigError(ValueError):
 
 
 class SimulationError(RuntimeError):
-    """A run was stopped by a guard (speed, overlap, list capacity); the message says what and where."""
+    """A run was stopped by a guard (speed, overlap, list capacity); the message says what and where;
+    ``env`` is the env that tripped it (None when not one env's: a lost barrier)."""
+
+    def __init__(self, msg: str, env: int | None = None):
+        super().__init__(msg)
+        self.env = env

@@ -71,6 +71,7 @@ class RetrievalEnv(VecEnv):
         self.prev_dist = torch.zeros(self.num_envs)
         self.misses = torch.zeros(self.num_envs)  # approach misses at each env's last reset
         self.total_misses = 0
+        self.sim_errors_total = 0  # episodes ended by a tripped guard (see step)
         self.episodes_started = torch.zeros(self.num_envs, dtype=torch.long)
         self.auto_reset = True  # finished envs start their next episode inside step() (rsl-rl's contract)
         self.on_episode_end = None  # optional callback(env_ids) before finished envs are reset (viewers)
@@ -94,23 +95,33 @@ class RetrievalEnv(VecEnv):
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Apply one action per env (E, 4) (class indices, see the module docstring); returns
         (observations, rewards (E,), dones (E,), extras) with ``extras["time_outs"]`` (E,) and,
-        when episodes ended, ``extras["episode"]``: success, length, grasp_attempted and
-        approach_misses per finished episode (rsl-rl averages and logs them)."""
+        when episodes ended, ``extras["episode"]``: success, length, grasp_attempted,
+        approach_misses and sim_errors per finished episode (rsl-rl averages and logs them)."""
         a = self._check_actions(actions)
         active = ~self.paused
         grasp = active & (a[:, 3] == 1)
         move = active & ~grasp
         steps = a.to(torch.float32) - torch.tensor([1.0, 1.0, 1.0, 0.0])
-        # Move, then grasp
+        # Move, then grasp; an env whose physics trips a guard ends its episode as a failure (the
+        # others' moves of that step end where the run stopped)
+        failed = torch.zeros(self.num_envs, dtype=torch.bool)
+        success = torch.zeros(self.num_envs, dtype=torch.bool)
         move_ids = torch.nonzero(move).flatten().numpy()
         if move_ids.size:
-            self._apply_moves(move_ids, steps[move_ids].numpy())
+            self._guarded(lambda: self._apply_moves(move_ids, steps[move_ids].numpy()), failed)
             p, f = self._reading(move_ids)
             self.history.push(torch.from_numpy(move_ids), make_entry(p, f, steps[move_ids]))
-        success = torch.zeros(self.num_envs, dtype=torch.bool)
-        grasp_ids = torch.nonzero(grasp).flatten().numpy()
+        grasp_ids = torch.nonzero(grasp & ~failed).flatten().numpy()
         if grasp_ids.size:
-            success[grasp_ids] = torch.from_numpy(self._grasp(grasp_ids))
+            ok = np.zeros(len(grasp_ids), dtype=bool)
+
+            def run_grasp():
+                ok[:] = self._grasp(grasp_ids)
+
+            self._guarded(run_grasp, failed)
+            success[grasp_ids] = torch.from_numpy(ok) & ~failed[grasp_ids]
+        attempted = grasp.clone()
+        grasp = grasp | failed  # a failed env ends like an unsuccessful grasp
         # Reward
         dist = self._distance()
         rew = self.cfg.reward_alpha * (1.0 / (dist + 0.1) - 1.0 / (self.prev_dist + 0.1))
@@ -125,8 +136,9 @@ class RetrievalEnv(VecEnv):
         if done_ids.numel():
             extras["episode"] = {
                 "success": success[done_ids].float(),
+                "sim_errors": failed[done_ids].float(),
                 "length": self.episode_length_buf[done_ids].float(),
-                "grasp_attempted": grasp[done_ids].float(),
+                "grasp_attempted": attempted[done_ids].float(),
                 "approach_misses": self.misses[done_ids].clone(),
             }
             extras["success"] = success.clone()
@@ -197,6 +209,17 @@ class RetrievalEnv(VecEnv):
             self.scene.step(int(n - done), env_ids=ids[lengths >= n])
             done = int(n)
 
+    def _guarded(self, run, failed: torch.Tensor) -> None:
+        """Call ``run``; a SimulationError of one env marks it in ``failed`` (and is counted in
+        ``sim_errors_total``); other errors propagate."""
+        try:
+            run()
+        except SimulationError as err:
+            if err.env is None:
+                raise
+            failed[err.env] = True
+            self.sim_errors_total += 1
+
     def _reading(self, ids: np.ndarray, noise: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
         tac = self.scene.tactile()
         t = {k: torch.from_numpy(tac[k][ids]).float() for k in ("point", "force", "net")}
@@ -212,7 +235,6 @@ class RetrievalEnv(VecEnv):
         opening = sc.gripper_state()["opening"][ids]
         close_steps = int(np.ceil((opening.max() - 2 * g.finger_radius_m) / (2 * g.closing_speed_m_s) / self._dt)) + 20
         sc.run_gripper(close_steps, chunk=50, env_ids=ids, only_busy=True)
-        sc.close_gripper(ids)  # no-op where still closing; keeps squeezing at the limit otherwise
         n = sc.move_gripper(ids, (0.0, 0.0, g.lift_height_m), speed=g.lift_speed_m_s)
         sc.step(n, env_ids=ids)
         obj = sc.object_state()["x"][ids].astype(np.float64)
@@ -275,7 +297,12 @@ class RetrievalEnv(VecEnv):
         for _ in range(self.cfg.max_redraws + 1):
             for e in pending:
                 self._draw(int(e))
-            pending = self._approach(pending)
+            try:
+                pending = self._approach(pending)
+            except SimulationError as err:  # that env is re-drawn (counted as a miss), the others redo theirs
+                if err.env is None:
+                    raise
+                self.sim_errors_total += 1
             if pending.size == 0:
                 break
             self.misses[pending] += 1

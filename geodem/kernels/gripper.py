@@ -76,26 +76,18 @@ def update_gripper(st: ti.template(), e):
 
     A translation/rotation runs for ``gr_steps_left`` substeps, or stops early when a finger meets
     more than ``gripper.stall_force_n`` (the object's total force or one bead's); closing runs until
-    the object's squeeze along the closing axis on either finger reaches the force limit, or until
+    the object presses on both fingers with the force limit (or on one with the stall force), or until
     the fingers are fully closed. While a single bead is squeezed at the limit (trapped between finger
     and object) the fingers hold still — force control, as the real gripper's — and go on closing
     once it has slipped away, so the kinematic finger never crushes it.
     """
     if st.gr_steps_left[e] > 0:
-        # protective stop (as an arm's): a move ends where a finger meets more than the stall force
-        # against its motion (the object's force opposing the finger's velocity) or one bead pushes it
-        # that hard; the grip itself (across the motion of a lift) does not count
-        _, ey = finger_axes(st, e)
+        # protective stop (as an arm's): a move ends where an open finger meets more than the stall
+        # force from the object, or any finger from one bead; a held object (its grip, and the jerk of
+        # the lift starting) does not count
         stall = ti.max(st.gr_bead_max[e, 0], st.gr_bead_max[e, 1])
-        for fi in ti.static(range(2)):
-            sign = 1.0 if ti.static(fi == 0) else -1.0
-            arm = sign * 0.5 * st.gr_open[e] * ey
-            v = st.gr_vel[e] + st.gr_yaw_rate[e] * ti.Vector([-arm[1], arm[0], 0.0])
-            speed = v.norm()
-            if st.gr_open[e] >= st.max_opening - 1e-6:  # open: any object force (a wedged object too)
-                stall = ti.max(stall, st.gr_object_force[e, fi].norm())
-            elif speed > 0.0:  # holding: the grip is across the motion, only what opposes it counts
-                stall = ti.max(stall, -st.gr_object_force[e, fi].dot(v) / speed)
+        if st.gr_open[e] >= st.max_opening - 1e-6:  # open: any object force (a wedged object too)
+            stall = ti.max(stall, ti.max(st.gr_object_force[e, 0].norm(), st.gr_object_force[e, 1].norm()))
         if stall >= st.stall_force:
             st.gr_steps_left[e] = 1
             st.gr_vel[e] = ti.Vector([0.0, 0.0, 0.0])
@@ -111,9 +103,13 @@ def update_gripper(st: ti.template(), e):
             st.gr_yaw_rate[e] = 0.0
     if st.gr_closing[e]:
         _, ey = finger_axes(st, e)
-        grip = ti.max(st.gr_object_force[e, 0].dot(ey), -st.gr_object_force[e, 1].dot(ey))
+        # a grip is the object pressing on *both* fingers (one finger alone only pushes it, and its
+        # impact spike must not end the closing); the whole force counts (a ball pressed into the
+        # floor pushes back mostly downwards); one finger beyond the stall force stops it too
+        f0 = st.gr_object_force[e, 0].norm()
+        f1 = st.gr_object_force[e, 1].norm()
         bead = ti.max(st.gr_bead_squeeze[e, 0], st.gr_bead_squeeze[e, 1])
-        if grip >= st.force_limit or st.gr_open[e] <= st.min_opening:
+        if ti.min(f0, f1) >= st.force_limit or ti.max(f0, f1) >= st.stall_force or st.gr_open[e] <= st.min_opening:
             st.gr_closing[e] = 0
             st.gr_open_rate[e] = 0.0
         elif bead < st.force_limit:  # a trapped bead at the limit: hold (force control) until it escapes

@@ -252,3 +252,16 @@ def test_table_layouts_of_long_objects_start_clear_of_fingers_and_walls():
     x = env.scene.gripper_state()["pos"][0]
     env.scene.set_object([0], "l_shape", (x[0], x[1] + 0.0715, 0.03))  # through the left finger
     assert not env._placement_ok(0)
+
+
+def test_a_tripped_guard_ends_only_that_episode(table):
+    """A guard of one env (here: a finger inside the object) ends its episode as a failure; the other
+    envs carry on."""
+    table.reset()
+    x = table.scene.object_state()["x"][1]
+    table.scene.set_gripper([1], (x[0], x[1] - 0.0715, 0.015))  # the right finger inside the object
+    lengths = table.episode_length_buf.clone()
+    _, rew, done, extras = table.step(torch.tensor([NOOP, NOOP, NOOP]))
+    assert done.tolist() == [False, True, False]
+    assert float(extras["episode"]["sim_errors"][0]) == 1.0 and float(extras["episode"]["success"][0]) == 0.0
+    assert (table.episode_length_buf[[0, 2]] == lengths[[0, 2]] + 1).all()
