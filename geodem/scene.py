@@ -146,10 +146,13 @@ class Scene:
         if self._shapes:
             from .layout import make_layout
 
-            layout = make_layout(e, rng, cfg.objects.shapes, self._shapes, self._clumps, cfg.objects.sphere_radius_m,
-                                 (cfg.bed.container_x_m, cfg.bed.container_y_m), cfg.gripper.max_opening_m)
-            self.set_object([e], layout.object_name, layout.object_pos, layout.object_quat)
-            centres, rc = self.clump_spheres(e)
+            for _ in range(50):  # a long object at some yaws would start in a wall or a finger: draw again
+                layout = make_layout(e, rng, cfg.objects.shapes, self._shapes, self._clumps, cfg.objects.sphere_radius_m,
+                                     (cfg.bed.container_x_m, cfg.bed.container_y_m), cfg.gripper.max_opening_m)
+                self.set_object([e], layout.object_name, layout.object_pos, layout.object_quat)
+                centres, rc = self.clump_spheres(e)
+                if self._layout_clear(centres, rc, layout):
+                    break
             blocked.append((centres, cfg.bed.bead_radius_m + rc + cfg.bed.lattice_gap_m))
         if cfg.gripper.enabled:
             g = cfg.gripper
@@ -171,6 +174,21 @@ class Scene:
         x = lattice_positions(cfg.bed, rng, exclude if blocked else None)
         zeros = np.zeros((self.num_beads, 3))
         self._engine.set_env(e, x, zeros, zeros)
+
+    def _layout_clear(self, centres: np.ndarray, rc: float, layout, gap: float = 0.003) -> bool:
+        """Whether clump spheres at ``centres`` clear the walls and (inserted) fingers of ``layout``."""
+        cfg = self.config
+        lo = rc + gap
+        if (centres[:, :2] < lo).any() or (centres[:, 0] > cfg.bed.container_x_m - lo).any() or \
+                (centres[:, 1] > cfg.bed.container_y_m - lo).any():
+            return False
+        if cfg.gripper.enabled and cfg.bed.gripper_inserted:
+            gx, gy, _ = layout.gripper_pos
+            for sign in (1.0, -1.0):  # fingers along y at the start (yaw 0)
+                d = np.hypot(centres[:, 0] - gx, centres[:, 1] - (gy + sign * 0.5 * cfg.gripper.max_opening_m))
+                if (d < rc + cfg.gripper.finger_radius_m + gap).any():
+                    return False
+        return True
 
     def _snapshot(self) -> dict[str, np.ndarray]:
         """Every env's full state (beads, contact history, object, gripper) with a leading env axis."""
