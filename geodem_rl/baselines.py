@@ -58,16 +58,16 @@ class A2G:
         self.streak[d] = 0
         self.plan[d] = np.nan
 
-    def _contact_in_gripper(self, entry: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """Finger k's contact point (m) and force direction, planar, in the gripper frame."""
+    def _force_direction(self, entry: np.ndarray, k: int) -> np.ndarray:
+        """Finger k's contact force direction, planar, in the gripper frame (finger frame: x towards
+        the other finger, y = z × x, z down the finger)."""
         sign = 1.0 if k == 0 else -1.0
-        p, f = entry[6 * k: 6 * k + 3], entry[6 * k + 3: 6 * k + 6]
-        point = np.array([-sign * p[1], sign * 0.5 * self.opening - sign * p[0]])
+        f = entry[6 * k + 3: 6 * k + 6]
         force = np.array([-sign * f[1], -sign * f[0]])
-        return point, force / max(np.linalg.norm(force), 1e-9)
+        return force / max(np.linalg.norm(force), 1e-9)
 
     def _make_plan(self, e: int, entry: np.ndarray, k: int) -> None:
-        _, u = self._contact_in_gripper(entry, k)
+        u = self._force_direction(entry, k)
         x, y, yaw = self.pose[e]
         c, s = math.cos(yaw), math.sin(yaw)
         u_world = math.atan2(s * u[0] + c * u[1], c * u[0] - s * u[1])

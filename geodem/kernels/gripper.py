@@ -102,7 +102,6 @@ def update_gripper(st: ti.template(), e):
             st.gr_vel[e] = ti.Vector([0.0, 0.0, 0.0])
             st.gr_yaw_rate[e] = 0.0
     if st.gr_closing[e]:
-        _, ey = finger_axes(st, e)
         # a grip is the object pressing on *both* fingers (one finger alone only pushes it, and its
         # impact spike must not end the closing); the whole force counts (a ball pressed into the
         # floor pushes back mostly downwards); one finger beyond the stall force stops it too
