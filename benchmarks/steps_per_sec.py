@@ -38,6 +38,8 @@ SCENES = {  # name: (Lx, Ly, lattice)
 R = 0.007
 SETTLE_STEPS = 5000
 TIMED_STEPS = 5000
+GRIPPER_SETTLE_S = 1.5  # at most, s (gripper-4000)
+REST_KE_PER_BEAD_J = 1e-9  # "at rest" (settle-4000 ends its settle steps near 1e-9 J per bead)
 ANCHORS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "anchors", "dem")
 
 
@@ -81,7 +83,12 @@ def run_geodem(name: str, num_envs: int, repeats: int, progress: bool) -> dict:
         else:
             scene.set_beads(None, start)
         t0 = time.perf_counter()
-        scene.step(SETTLE_STEPS)
+        if gripper:
+            # the layout's lattice starts taller (sites are removed around the object and the
+            # fingers): settle until at rest, as the bed-only scene is after its settle steps
+            scene.settle(GRIPPER_SETTLE_S, ke_per_bead_j=REST_KE_PER_BEAD_J, progress=False)
+        else:
+            scene.step(SETTLE_STEPS)
         if gripper:
             scene.move_gripper(None, (0.1 * TIMED_STEPS * cfg.sim.dt_s, 0.0, 0.0), speed=0.1)
         t1 = time.perf_counter()

@@ -306,6 +306,13 @@ def _validate_parts(cfg: SceneConfig) -> None:
     _check(g.finger_length_m > 2 * g.finger_radius_m, "gripper.finger_length_m", g.finger_length_m, f"> 2 × finger_radius_m = {2 * g.finger_radius_m:g}")
     _check(g.max_opening_m > 2 * g.finger_radius_m, "gripper.max_opening_m", g.max_opening_m, f"> 2 × finger_radius_m = {2 * g.finger_radius_m:g}")
     _validate_material("gripper.material", g.material)
+    vmax = cfg.sim.max_speed_m_s  # fingers no faster than the beads' speed guard (finger_near)
+    for name in ("travel_speed_m_s", "closing_speed_m_s", "lift_speed_m_s"):
+        _check(getattr(g, name) <= vmax, f"gripper.{name}", getattr(g, name),
+               f"(0, sim.max_speed_m_s = {vmax:g}] m/s")
+    arm = 0.5 * g.max_opening_m + g.finger_radius_m
+    _check(g.rotation_speed_rad_s * arm <= vmax, "gripper.rotation_speed_rad_s", g.rotation_speed_rad_s,
+           f"(0, sim.max_speed_m_s / {arm:g} m = {vmax / arm:g}] rad/s")
 
 
 def validate(cfg: SceneConfig) -> None:

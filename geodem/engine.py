@@ -105,6 +105,9 @@ class BeadEngine:
         self.force_limit = g.force_limit_n
         self.stall_force = g.stall_force_n
         self.max_opening = g.max_opening_m
+        # a sphere and a finger close at most (bead speed guard + finger speed ≤ the same bound) × dt
+        # per substep: beyond this margin a finger's contact needs no evaluation (see finger_near)
+        self.finger_margin = 2.0 * sim.max_speed_m_s * sim.dt_s
         rf = g.finger_radius_m
         pr = cfg.pairs
         # Objects are far heavier than beads (m* = m_bead); fingers are kinematic (m* = m_bead).
@@ -246,10 +249,14 @@ class BeadEngine:
     def _run_fused(self, n_sub: ti.i32, cur: ti.i32, n_act: ti.i32):
         ti.loop_config(block_dim=1)
         for w in range(self.workers):
-            per_env = self.n_beads + self.n_clump_items
-            total = n_act * per_env
-            lo = w * total // self.workers
-            hi = (w + 1) * total // self.workers
+            # each worker takes an equal share of the beads and an equal share of the clump spheres
+            # (a sphere costs more than a bead: one contiguous split would load the last worker)
+            nb = self.n_beads
+            nc = self.n_clump_items
+            lo = w * (n_act * nb) // self.workers
+            hi = (w + 1) * (n_act * nb) // self.workers
+            clo = w * (n_act * nc) // self.workers
+            chi = (w + 1) * (n_act * nc) // self.workers
             k = 0
             done = 0
             for s in range(n_sub):
@@ -258,10 +265,8 @@ class BeadEngine:
                 par = (cur + s) % 2
                 if ti.static(self.has_object):
                     if not stop:
-                        for flat in range(lo, hi):
-                            j = flat % per_env
-                            if j >= self.n_beads:
-                                update_clump_sphere(self, self.active_ids[flat // per_env], j - self.n_beads, par)
+                        for flat in range(clo, chi):
+                            update_clump_sphere(self, self.active_ids[flat // nc], flat % nc, par)
                 k += 1
                 self._barrier(k)
                 if stop:
@@ -279,14 +284,22 @@ class BeadEngine:
                     k += 1
                     self._barrier(k)
                     for flat in range(lo, hi):
-                        e = self.active_ids[flat // per_env]
+                        e = self.active_ids[flat // nb]
                         if self.building[e]:
-                            self._list_item(e, flat % per_env, par)
+                            build_list_bead(self, e, flat % nb, par)
+                    if ti.static(self.has_object):
+                        for flat in range(clo, chi):
+                            e = self.active_ids[flat // nc]
+                            if self.building[e]:
+                                build_list_clump(self, e, flat % nc, par)
                     k += 1
                     self._barrier(k)
                 record = s == n_sub - 1
                 for flat in range(lo, hi):
-                    self._advance_item(self.active_ids[flat // per_env], flat % per_env, par, record)
+                    advance_bead(self, self.active_ids[flat // nb], flat % nb, par, record)
+                if ti.static(self.has_object):
+                    for flat in range(clo, chi):
+                        advance_clump(self, self.active_ids[flat // nc], flat % nc, par, record)
                 k += 1
                 self._barrier(k)
                 if ti.static(self.has_object or self.has_gripper):
@@ -510,6 +523,8 @@ class BeadEngine:
         """Overwrite env e's beads (arrays (N, 3), SI). Without ``history`` contacts start fresh."""
         f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
         self._write_env(e, self.cur, f32(x), f32(v), f32(w))
+        if self.has_gripper:  # moved beads: their finger contacts start afresh
+            self._clear_finger_history(e)
         if history is None:
             self._mark_rebuild(e)
         else:
@@ -619,8 +634,22 @@ class BeadEngine:
 
     # ----------------------------------------------------------------------------------------------
     # Gripper
+    @ti.kernel
+    def _clear_finger_history(self, e: ti.i32):
+        for i in range(self.bead_finger_shear.shape[1]):
+            for f in ti.static(range(2)):
+                self.bead_finger_shear[e, i, f] = ti.Vector([0.0, 0.0, 0.0])
+                self.bf_force[e, i, f] = ti.Vector([0.0, 0.0, 0.0])
+        if ti.static(self.has_object):
+            for s in range(self.max_clump):
+                for f in ti.static(range(2)):
+                    self.cl_finger_shear[e, s, f] = ti.Vector([0.0, 0.0, 0.0])
+                    self.cl_finger_force[e, s, f] = ti.Vector([0.0, 0.0, 0.0])
+
     def set_gripper(self, e: int, pos, yaw: float, opening: float) -> None:
-        """Place env e's gripper (tip-level centre pos (m), yaw (rad), opening (m)) at rest."""
+        """Place env e's gripper (tip-level centre pos (m), yaw (rad), opening (m)) at rest; the
+        fingers' contacts start afresh (no tangential history)."""
+        self._clear_finger_history(e)
         self.gr_pos[e] = _vec(pos)
         self.gr_yaw[e] = float(yaw)
         self.gr_axes[e] = _vec((-math.sin(yaw), math.cos(yaw), 0.0))

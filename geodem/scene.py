@@ -368,11 +368,22 @@ class Scene:
         rotation_speed = g.rotation_speed_rad_s if rotation_speed is None else rotation_speed
         _positive_scalar("speed", speed)
         _positive_scalar("rotation_speed", rotation_speed)
+        arm = 0.5 * g.max_opening_m + g.finger_radius_m  # farthest finger surface from the yaw axis, m
+        self._finger_speed_ok("speed", speed, "m/s", 1.0)
+        self._finger_speed_ok("rotation_speed", rotation_speed, "rad/s", arm)
         n = int(np.ceil(max(np.linalg.norm(d) / speed, abs(rot) / rotation_speed) / self.dt - 1e-9))
         if n > 0:
             for e in self._env_ids(env_ids):
                 self._engine.command_move(int(e), d / (n * self.dt), rot / (n * self.dt), n)
         return n
+
+    def _finger_speed_ok(self, name: str, value: float, unit: str, arm: float) -> None:
+        """A finger surface may move no faster than the beads' speed guard (``sim.max_speed_m_s``):
+        the finger contact search relies on that bound."""
+        limit = self.config.sim.max_speed_m_s / arm
+        if value > limit:
+            raise ConfigError(f"{name} = {value:g} {unit} is out of range: allowed (0, {limit:g}] {unit} "
+                              "(a finger no faster than sim.max_speed_m_s)")
 
     def close_gripper(self, env_ids, speed: float | None = None) -> None:
         """Start closing the fingers (each at ``speed`` m/s) until the object pushes back with
@@ -380,6 +391,7 @@ class Scene:
         self._require("gripper")
         speed = self.config.gripper.closing_speed_m_s if speed is None else speed
         _positive_scalar("speed", speed)
+        self._finger_speed_ok("speed", speed, "m/s", 1.0)
         for e in self._env_ids(env_ids):
             self._engine.command_close(int(e), speed)
 

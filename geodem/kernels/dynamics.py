@@ -9,7 +9,7 @@ v ← v + (F/m + g) dt, ω ← ω + τ/I dt, x ← x + v dt.
 import taichi as ti
 
 from ..contact import clear_history, hertz_mindlin
-from .gripper import finger_contact
+from .gripper import finger_contact, finger_near
 from .guards import report_guard
 from .rigid import clump_forces, clump_world
 
@@ -91,22 +91,23 @@ def advance_bead(st: ti.template(), e, i, par, record):
             clear_history(st.wall_shear, e, i, p)
     if ti.static(st.has_gripper):
         for fi in ti.static(range(2)):
-            f, t, point, delta = finger_contact(st, e, fi, xi, vi, wi, r, st.bead_finger_shear, i, st.law_bf)
-            if delta > 0.0:
-                # the largest bead force on this finger, and its squeeze outwards along the closing
-                # axis (a max is order-independent: bit-identical for any thread count)
-                ey = st.gr_axes[e]
-                ti.atomic_max(st.gr_bead_squeeze[e, fi], -f.dot(ey) if fi == 0 else f.dot(ey))
-                ti.atomic_max(st.gr_bead_max[e, fi], f.norm())
-            if record:
+            if record or finger_near(st, e, fi, xi, r):  # a recording substep also clears old readings
+                f, t, point, delta = finger_contact(st, e, fi, xi, vi, wi, r, st.bead_finger_shear, i, st.law_bf)
                 if delta > 0.0:
-                    st.bf_force[e, i, fi] = -f
-                    st.bf_point[e, i, fi] = point
-                else:
-                    clear_history(st.bf_force, e, i, fi)
-            force += f
-            torque += t
-            max_delta = ti.max(max_delta, delta)
+                    # the largest bead force on this finger, and its squeeze outwards along the closing
+                    # axis (a max is order-independent: bit-identical for any thread count)
+                    ey = st.gr_axes[e]
+                    ti.atomic_max(st.gr_bead_squeeze[e, fi], -f.dot(ey) if fi == 0 else f.dot(ey))
+                    ti.atomic_max(st.gr_bead_max[e, fi], f.norm())
+                if record:
+                    if delta > 0.0:
+                        st.bf_force[e, i, fi] = -f
+                        st.bf_point[e, i, fi] = point
+                    else:
+                        clear_history(st.bf_force, e, i, fi)
+                force += f
+                torque += t
+                max_delta = ti.max(max_delta, delta)
     v_new = vi + force * (st.dt / st.mass)
     w_new = ti.Vector([0.0, 0.0, 0.0])
     if ti.static(st.rotation):

@@ -11,7 +11,7 @@ import taichi as ti
 
 from ..contact import clear_history, hertz_mindlin
 
-__all__ = ["finger_axes", "set_axes", "finger_segment", "finger_contact", "update_gripper", "read_tactile"]
+__all__ = ["finger_axes", "set_axes", "finger_segment", "finger_near", "finger_contact", "update_gripper", "read_tactile"]
 
 
 @ti.func
@@ -37,6 +37,21 @@ def finger_segment(st: ti.template(), e, fi: ti.template()):
     lower = ti.Vector([c[0], c[1], c[2] + st.finger_radius])
     upper = ti.Vector([c[0], c[1], c[2] + st.finger_length])
     return lower, upper, sign
+
+
+@ti.func
+def finger_near(st: ti.template(), e, fi: ti.template(), p, radius):
+    """Whether a sphere at p (radius) may touch finger fi within one substep: its horizontal distance
+    from the finger axis is below radius + r_f + ``finger_margin`` (2 × the speed bound × dt, more
+    than any sphere and finger can close in one substep). A sphere beyond it has no contact and a
+    zero history with this finger (cleared when it was last near, or when the gripper was placed),
+    so its evaluation can be skipped without changing any result."""
+    sign = 1.0 if ti.static(fi == 0) else -1.0
+    c = st.gr_pos[e] + sign * 0.5 * st.gr_open[e] * st.gr_axes[e]
+    dx = p[0] - c[0]
+    dy = p[1] - c[1]
+    reach = radius + st.finger_radius + st.finger_margin
+    return dx * dx + dy * dy < reach * reach
 
 
 @ti.func

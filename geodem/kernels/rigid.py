@@ -10,7 +10,7 @@ momentum to round-off; the orientation advances by the exact rotation exp(½ ω 
 import taichi as ti
 
 from ..contact import clear_history, hertz_mindlin
-from .gripper import finger_contact
+from .gripper import finger_contact, finger_near
 
 __all__ = ["quat_rotate", "quat_rotate_inv", "quat_mul", "update_clump_sphere", "clump_world", "clump_forces", "integrate_object"]
 
@@ -104,13 +104,15 @@ def clump_forces(st: ti.template(), e, s, par, record):
             clear_history(st.cl_plane_shear, e, s, pl)
     if ti.static(st.has_gripper):
         for fi in ti.static(range(2)):
-            f, t, point, delta = finger_contact(st, e, fi, p, vp, wo, rc, st.cl_finger_shear, s, st.law_of)
-            st.cl_finger_force[e, s, fi] = -f  # every substep: the closing controller reads it
-            if record:
-                st.cl_finger_point[e, s, fi] = point
-            force += f
-            torque += t
-            max_delta = ti.max(max_delta, delta / rc)
+            # every substep (the closing controller reads it); a far sphere's force stays zero
+            if finger_near(st, e, fi, p, rc):
+                f, t, point, delta = finger_contact(st, e, fi, p, vp, wo, rc, st.cl_finger_shear, s, st.law_of)
+                st.cl_finger_force[e, s, fi] = -f
+                if record:
+                    st.cl_finger_point[e, s, fi] = point
+                force += f
+                torque += t
+                max_delta = ti.max(max_delta, delta / rc)
     st.cl_force[e, s] = force
     st.cl_torque[e, s] = torque + arm.cross(force)
     return p, max_delta

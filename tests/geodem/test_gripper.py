@@ -82,6 +82,13 @@ def test_bad_gripper_commands(table):
         table.set_gripper(None, (0.2, 0.2))
     with pytest.raises(ConfigError, match="object"):
         table.set_object(None, "banana", (0.2, 0.2, 0.1))
+    # fingers no faster than the beads' speed guard (the finger contact search relies on it)
+    with pytest.raises(ConfigError, match=r"speed = 30 m/s is out of range: allowed \(0, 20\] m/s"):
+        table.move_gripper(None, (0.01, 0.0, 0.0), speed=30.0)
+    with pytest.raises(ConfigError, match="rotation_speed"):
+        table.move_gripper(None, rotation=1.0, rotation_speed=1000.0)
+    with pytest.raises(ConfigError, match="speed"):
+        table.close_gripper(None, speed=25.0)
 
 
 def test_busy_envs_step_alone_with_the_same_result():
