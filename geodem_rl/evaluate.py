@@ -117,11 +117,12 @@ def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = No
 
 def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float | None = None, physics: str = "fast",
              seed: int = 0, num_envs: int = 8, checkpoint: str | None = None, noise_levels=None, beads: int = 4000,
-             progress: bool = True, watch: Watch | None = None) -> dict:
+             progress: bool = True, watch: Watch | None = None, on_object=None) -> dict:
     """Evaluate ``method`` (a2g, a2g-push, checkpoint) per object; returns the JSON-ready dict
     ``{"method", "mode", "physics", "trials_per_object", "per_object", "average", ...}`` and, with
     ``noise_levels``, ``"noise_sweep": [{"force_noise_n", "average", "per_object"}…]`` (the table
-    itself is at the first level)."""
+    itself is at the first level). ``on_object(partial)`` is called after each object but the last
+    with the result so far (``"complete": false``), so that a long run leaves its figures behind."""
     from tqdm.auto import tqdm
 
     from .config import TaskConfig, parse_objects
@@ -149,14 +150,26 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
             per_level[j][name] = float(run_trials(env, policy, trials, bar, first).mean())
             if first is not None:
                 first.finish()
+        if on_object is not None and k < len(names) - 1:
+            on_object(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
+                              complete=False))
     bar.close()
+    return _result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0)
+
+
+def _result(method, mode, physics, trials, seed, levels, per_level, sweep: bool, t0: float, complete: bool = True) -> dict:
+    """The JSON-ready result over the objects evaluated so far (``"complete": false`` while partial)."""
+    from .config import TaskConfig
+
     first = per_level[0]
     out = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "per_object": first,
            "average": float(np.mean(list(first.values()))), "force_noise_n": levels[0] if levels[0] is not None
            else TaskConfig().force_noise_n, "seed": seed, "wall_time_s": round(time.time() - t0, 1)}
-    if noise_levels is not None:
+    if sweep:
         out["noise_sweep"] = [{"force_noise_n": float(lv), "average": float(np.mean(list(p.values()))), "per_object": p}
                               for lv, p in zip(levels, per_level)]
+    if not complete:
+        out["complete"] = False
     return out
 
 
@@ -193,6 +206,10 @@ def plot_sweep(results: list[dict], path: str) -> None:
     plt.close(fig)
 
 
+def _write_json(path: str, result: dict) -> None:
+    Path(path).write_text(json.dumps(result, indent=2) + "\n")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Success-rate table of a method on the retrieval task.")
     ap.add_argument("--method", choices=["a2g", "a2g-push", "checkpoint"], default="a2g")
@@ -219,7 +236,8 @@ def main(argv=None) -> int:
         geodem.init()
         res = evaluate(args.method, args.mode, args.objects, args.trials, args.force_noise, args.physics, args.seed,
                        args.num_envs, args.checkpoint, NOISE_SWEEP_N if args.noise_sweep else None, args.beads,
-                       watch=Watch(args.replay, args.live) if (args.replay or args.live) else None)
+                       watch=Watch(args.replay, args.live) if (args.replay or args.live) else None,
+                       on_object=(lambda part: _write_json(args.json_path, part)) if args.json_path else None)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -233,7 +251,7 @@ def main(argv=None) -> int:
         plot_sweep([res], plot)
         print(f"plot: {plot}")
     if args.json_path:
-        Path(args.json_path).write_text(json.dumps(res, indent=2) + "\n")
+        _write_json(args.json_path, res)
         print(f"json: {args.json_path}")
     if args.markdown:
         Path(args.markdown).write_text(table + "\n")
