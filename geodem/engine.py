@@ -672,11 +672,12 @@ class BeadEngine:
         self.gr_open_rate[e] = -2.0 * float(speed)
 
     def gripper_state(self) -> dict[str, np.ndarray]:
-        """pos (E, 3), yaw (E,), opening (E,), moving (E,) bool, closing (E,) bool."""
+        """pos (E, 3), yaw (E,), opening (E,), moving (E,) bool, closing (E,) bool, stalls (E,),
+        object_force (E, 2, 3) N (world)."""
         return {
             "pos": self.gr_pos.to_numpy(), "yaw": self.gr_yaw.to_numpy(), "opening": self.gr_open.to_numpy(),
             "moving": self.gr_steps_left.to_numpy() > 0, "closing": self.gr_closing.to_numpy() > 0,
-            "stalls": self.gr_stalls.to_numpy(),
+            "stalls": self.gr_stalls.to_numpy(), "object_force": self.gr_object_force.to_numpy(),
         }
 
     def tactile(self) -> dict[str, np.ndarray]:

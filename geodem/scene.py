@@ -414,7 +414,8 @@ class Scene:
 
     def gripper_state(self) -> dict[str, np.ndarray]:
         """``pos`` (E, 3) m (x, y, z_tip), ``yaw`` (E,) rad, ``opening`` (E,) m, ``moving`` and
-        ``closing`` (E,) bool, ``stalls`` (E,) moves ended early by the protective stop so far."""
+        ``closing`` (E,) bool, ``stalls`` (E,) moves ended early by the protective stop so far,
+        ``object_force`` (E, 2, 3) N: the object's force on each finger at the last substep (world)."""
         self._require("gripper")
         return self._engine.gripper_state()
 

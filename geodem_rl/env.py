@@ -42,6 +42,7 @@ __all__ = ["RetrievalEnv", "ACTION_NVEC"]
 
 ACTION_NVEC = (3, 3, 3, 2)
 _WALL_MARGIN_M = 0.005
+_LIFT_CHUNKS = 6  # the lift is checked for a dropped object this often
 
 
 class RetrievalEnv(VecEnv):
@@ -235,13 +236,27 @@ class RetrievalEnv(VecEnv):
         opening = sc.gripper_state()["opening"][ids]
         close_steps = int(np.ceil((opening.max() - 2 * g.finger_radius_m) / (2 * g.closing_speed_m_s) / self._dt)) + 20
         sc.run_gripper(close_steps, chunk=50, env_ids=ids, only_busy=True)
+        # Lift in chunks. An env whose object touches neither finger (closed on nothing, or dropped
+        # during the lift) has failed and stops there: nothing can raise its object any more.
         n = sc.move_gripper(ids, (0.0, 0.0, g.lift_height_m), speed=g.lift_speed_m_s)
-        sc.step(n, env_ids=ids)
+        lifting = ids
+        for k in range(_LIFT_CHUNKS):
+            lifting = lifting[self._touching(lifting)]
+            m = (k + 1) * n // _LIFT_CHUNKS - k * n // _LIFT_CHUNKS
+            if lifting.size == 0 or m == 0:
+                continue
+            sc.step(m, env_ids=lifting)
+        lifted = np.isin(ids, lifting[self._touching(lifting)]) if lifting.size else np.zeros(len(ids), dtype=bool)
         obj = sc.object_state()["x"][ids].astype(np.float64)
         st = sc.gripper_state()
         rise = obj[:, 2] - z0
         planar = np.linalg.norm(obj[:, :2] - st["pos"][ids, :2], axis=1)
-        return (rise >= 0.08) & (planar < 0.5 * st["opening"][ids])
+        return lifted & (rise >= 0.08) & (planar < 0.5 * st["opening"][ids])
+
+    def _touching(self, ids: np.ndarray) -> np.ndarray:
+        """Whether the object of each env ``ids`` presses on at least one finger (bool array)."""
+        f = self.scene.gripper_state()["object_force"][ids]
+        return np.linalg.norm(f, axis=2).max(axis=1) > 0.0
 
     # ----------------------------------------------------------------------------------------------
     # Episode start

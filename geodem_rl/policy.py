@@ -1,0 +1,196 @@
+"""The GEOTACT policy for rsl-rl-lib: a multi-categorical action distribution and arctan MLPs.
+
+- :class:`MultiCategorical` — independent categorical heads over the task's action classes
+  ``nvec = (3, 3, 3, 2)`` ([dx, dy, dθ, G]); the MLP outputs ``sum(nvec) = 11`` logits. Actions are
+  class indices stored as floats (rsl-rl's storage is float32); log-prob, entropy and KL are summed
+  over the four heads, shape (B,).
+- :class:`ArctanMLPModel` — rsl-rl's ``MLPModel`` with every hidden activation replaced by arctan
+  (rsl-rl resolves activations by name only and has no arctan). State-dict keys are unchanged.
+- "5-layer MLP" (the paper) is read as five linear layers: four hidden layers of 256 units and the
+  output layer, ``hidden_dims = (256, 256, 256, 256)``, for the actor and for the critic.
+- :func:`load_policy` — a deterministic (arg-max) policy from a ``model_<iter>.pt`` written by
+  :mod:`geodem_rl.train`, callable on observations (E, 160) → actions (E, 4).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+from rsl_rl.models import MLPModel
+from rsl_rl.modules.distribution import Distribution
+
+NVEC = (3, 3, 3, 2)
+HIDDEN_DIMS = (256, 256, 256, 256)  # + the output layer = 5 linear layers
+GRASP_PROB = 0.1  # initial probability of G = 1 per step (an untrained policy pushes ~10 steps first)
+
+__all__ = ["NVEC", "HIDDEN_DIMS", "MultiCategorical", "ArctanMLPModel", "Arctan", "actor_cfg", "critic_cfg",
+           "load_policy"]
+
+
+class Arctan(nn.Module):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.atan(x)
+
+
+def _split(logits: torch.Tensor, nvec) -> list[torch.Tensor]:
+    return list(torch.split(logits, list(nvec), dim=-1))
+
+
+def _log_softmax_heads(logits: torch.Tensor, nvec) -> list[torch.Tensor]:
+    return [torch.log_softmax(h, dim=-1) for h in _split(logits, nvec)]
+
+
+class _ArgmaxHeads(nn.Module):
+    """Export-friendly deterministic output: the arg-max class of each head, as floats."""
+
+    def __init__(self, nvec):
+        super().__init__()
+        self.nvec = [int(n) for n in nvec]
+
+    def forward(self, logits: torch.Tensor) -> torch.Tensor:
+        out = [torch.argmax(h, dim=-1) for h in torch.split(logits, self.nvec, dim=-1)]
+        return torch.stack(out, dim=-1).to(logits.dtype)
+
+
+class MultiCategorical(Distribution):
+    """Independent categorical distributions over ``nvec`` classes (one head per action dimension)."""
+
+    def __init__(self, output_dim: int, nvec=NVEC, last_class_prob: float | None = None) -> None:
+        super().__init__(output_dim)
+        self.nvec = tuple(int(n) for n in nvec)
+        if len(self.nvec) != output_dim or min(self.nvec) < 1:
+            raise ValueError(f"nvec = {list(self.nvec)} must have {output_dim} entries >= 1 (one per action dimension)")
+        if last_class_prob is not None and not 0.0 < last_class_prob < 1.0:
+            raise ValueError(f"last_class_prob = {last_class_prob} is out of range: allowed (0, 1) or None")
+        self.last_class_prob = last_class_prob
+        self._logp: list[torch.Tensor] | None = None  # per head (B, n_k), normalised log-probabilities
+        self._logits: torch.Tensor | None = None
+
+    def update(self, mlp_output: torch.Tensor) -> None:
+        self._logits = mlp_output
+        self._logp = _log_softmax_heads(mlp_output, self.nvec)
+
+    def sample(self) -> torch.Tensor:
+        picks = [torch.multinomial(lp.exp().reshape(-1, lp.shape[-1]), 1).reshape(lp.shape[:-1]) for lp in self._logp]
+        return torch.stack(picks, dim=-1).to(self._logits.dtype)
+
+    def deterministic_output(self, mlp_output: torch.Tensor) -> torch.Tensor:
+        return _ArgmaxHeads(self.nvec)(mlp_output)
+
+    def as_deterministic_output_module(self) -> nn.Module:
+        return _ArgmaxHeads(self.nvec)
+
+    @property
+    def input_dim(self) -> int:
+        return sum(self.nvec)
+
+    def _moments(self) -> tuple[torch.Tensor, torch.Tensor]:
+        means, stds = [], []
+        for lp in self._logp:
+            p = lp.exp()
+            k = torch.arange(lp.shape[-1], dtype=p.dtype, device=p.device)
+            m = (p * k).sum(-1)
+            means.append(m)
+            stds.append(((p * (k - m.unsqueeze(-1)) ** 2).sum(-1)).clamp_min(0).sqrt())
+        return torch.stack(means, -1), torch.stack(stds, -1)
+
+    @property
+    def mean(self) -> torch.Tensor:
+        """Expected class index of each head, (B, 4)."""
+        return self._moments()[0]
+
+    @property
+    def std(self) -> torch.Tensor:
+        """Standard deviation of each head's class index, (B, 4) (what rsl-rl logs as the action std)."""
+        return self._moments()[1]
+
+    @property
+    def entropy(self) -> torch.Tensor:
+        return sum(-(lp.exp() * lp).sum(-1) for lp in self._logp)
+
+    @property
+    def params(self) -> tuple[torch.Tensor, ...]:
+        return (self._logits,)
+
+    def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
+        idx = outputs.long()
+        return sum(lp.gather(-1, idx[..., k : k + 1]).squeeze(-1) for k, lp in enumerate(self._logp))
+
+    def kl_divergence(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        old = _log_softmax_heads(old_params[0], self.nvec)
+        new = _log_softmax_heads(new_params[0], self.nvec)
+        return sum((o.exp() * (o - n)).sum(-1) for o, n in zip(old, new))
+
+    def init_mlp_weights(self, mlp: nn.Module) -> None:
+        """Small output weights (a near-uniform start); with ``last_class_prob`` the last head's
+        last class starts at that probability (the grasp: G = 1 ends the episode, so an untrained
+        policy that grasped every other step would never explore pushing)."""
+        last = [m for m in mlp if isinstance(m, nn.Linear)][-1]
+        nn.init.orthogonal_(last.weight, gain=0.01)
+        nn.init.zeros_(last.bias)
+        if self.last_class_prob is not None:
+            n = self.nvec[-1]
+            p = self.last_class_prob
+            with torch.no_grad():  # the other classes share 1 - p
+                last.bias[-1] = float(torch.log(torch.tensor(p * (n - 1) / (1.0 - p))))
+
+
+class ArctanMLPModel(MLPModel):
+    """rsl-rl's MLPModel with arctan activations (hidden layers only; the output layer stays linear)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs["activation"] = "identity"  # placeholder, replaced below
+        super().__init__(*args, **kwargs)
+        # rsl-rl's MLP reuses one activation instance (named_children() would list it once)
+        for name, module in list(self.mlp._modules.items()):
+            if isinstance(module, nn.Identity):
+                self.mlp._modules[name] = Arctan()
+
+
+def actor_cfg(obs_normalization: bool = True) -> dict:
+    return {"class_name": "geodem_rl.policy:ArctanMLPModel", "hidden_dims": list(HIDDEN_DIMS),
+            "obs_normalization": obs_normalization,
+            "distribution_cfg": {"class_name": "geodem_rl.policy:MultiCategorical", "nvec": list(NVEC),
+                                 "last_class_prob": GRASP_PROB}}
+
+
+def critic_cfg(obs_normalization: bool = True) -> dict:
+    return {"class_name": "geodem_rl.policy:ArctanMLPModel", "hidden_dims": list(HIDDEN_DIMS),
+            "obs_normalization": obs_normalization}
+
+
+class _Deterministic:
+    """Arg-max actions of a trained actor: callable on observations (E, D) → actions (E, 4)."""
+
+    def __init__(self, actor: ArctanMLPModel):
+        self.actor = actor.eval()
+
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        from tensordict import TensorDict
+
+        with torch.no_grad():
+            return self.actor(TensorDict({"policy": obs}, batch_size=[obs.shape[0]]))
+
+
+def load_policy(path: str, env=None) -> _Deterministic:
+    """The deterministic policy of a checkpoint written by :mod:`geodem_rl.train` (``model_<iter>.pt``)."""
+    from pathlib import Path
+
+    from tensordict import TensorDict
+
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"checkpoint {path} does not exist: allowed a model_<iter>.pt written by geodem_rl.train")
+    saved = torch.load(p, map_location="cpu", weights_only=False)
+    infos = saved.get("infos") or {}
+    if "actor_state_dict" not in saved or "obs_dim" not in infos:
+        raise ValueError(f"checkpoint {path} is not a geodem_rl.train checkpoint (no actor state or obs_dim)")
+    cfg = dict(infos.get("actor_cfg") or actor_cfg())
+    cfg.pop("class_name", None)
+    obs_dim = int(infos["obs_dim"])
+    if env is not None and getattr(env, "num_obs", obs_dim) != obs_dim:
+        raise ValueError(f"checkpoint {path} expects {obs_dim} observations; the env gives {env.num_obs}")
+    dummy = TensorDict({"policy": torch.zeros(1, obs_dim)}, batch_size=[1])
+    actor = ArctanMLPModel(dummy, {"actor": ["policy"]}, "actor", len(NVEC), **cfg)
+    actor.load_state_dict(saved["actor_state_dict"])
+    return _Deterministic(actor)

@@ -1,0 +1,333 @@
+"""PPO (rsl-rl-lib) on the retrieval task, through the paper's tabletop → granular curriculum.
+
+    python -m geodem_rl.train                       # the README's main job (small curriculum, ~15 min)
+    python -m geodem_rl.train --preset geotact-tabletop --objects cube --num-envs 64 --iterations 60 --run-dir runs/cube
+    python -m geodem_rl.train --preset geotact --tabletop-iterations 300 --iterations 200 --run-dir runs/geotact
+    python -m geodem_rl.train --run-dir runs/geotact --resume          # continue a killed run
+
+Presets: ``geotact-tabletop`` (tabletop only), ``geotact-granular`` (granular media only, no
+curriculum) and ``geotact`` (tabletop pre-training for ``--tabletop-iterations``, then granular
+fine-tuning from that checkpoint for ``--iterations``; ``--init-from CHECKPOINT`` skips the tabletop
+phase and fine-tunes that checkpoint instead).
+
+Layout of a run directory: one folder per phase (``tabletop/``, ``granular/``) with rsl-rl's
+TensorBoard events and ``model_<iter>.pt`` checkpoints (iterations are numbered across phases, so the
+granular phase continues the tabletop count), ``episodes.csv`` (every finished training episode:
+phase, env steps so far, success, length — the training curve's data) and ``run.json`` (the
+command's settings, read back by ``--resume``). The latest checkpoint is the newest ``.pt`` in the
+run directory or one folder below. ``--resume`` reloads it (weights, optimiser state, iteration) and
+trims ``episodes.csv`` back to it, so a killed run continues exactly where its last checkpoint left
+it; checkpoints are written every ``save_interval`` iterations (default 5).
+
+PPO hyper-parameters are in :data:`PPO_DEFAULTS` (override with ``--ppo KEY=VALUE``); the policy
+(arctan MLPs, multi-categorical actions) is in :mod:`geodem_rl.policy`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .policy import actor_cfg, critic_cfg
+
+PPO_DEFAULTS = {
+    "num_steps_per_env": 16,  # rollout length per env and iteration
+    "save_interval": 5,  # iterations between checkpoints
+    "learning_rate": 3e-4,
+    "num_learning_epochs": 5,
+    "num_mini_batches": 4,
+    "clip_param": 0.2,
+    "gamma": 0.99,
+    "lam": 0.95,
+    "value_loss_coef": 1.0,
+    "entropy_coef": 0.01,
+    "max_grad_norm": 1.0,
+    "schedule": "adaptive",  # the learning rate follows the policy's KL
+    "desired_kl": 0.01,
+    "obs_normalization": True,
+}
+_RUNNER_KEYS = ("num_steps_per_env", "save_interval")
+_MODEL_KEYS = ("obs_normalization",)
+
+PRESETS = ("geotact-tabletop", "geotact-granular", "geotact")
+
+# The README's main job (no arguments): a small real curriculum on CPU, about 15 minutes on 2 cores.
+MAIN_JOB = {"preset": "geotact", "objects": "cube", "num_envs": 32, "tabletop_iterations": 30, "iterations": 2,
+            "granular_num_envs": 4, "beads": 1500, "eval_trials": 20, "run_dir": "runs/main"}
+
+
+def train_cfg(ppo: dict) -> dict:
+    """rsl-rl-lib's runner configuration for PPO settings ``ppo`` (PPO_DEFAULTS with overrides)."""
+    alg = {k: v for k, v in ppo.items() if k not in _RUNNER_KEYS + _MODEL_KEYS}
+    return {
+        "num_steps_per_env": int(ppo["num_steps_per_env"]),
+        "save_interval": int(ppo["save_interval"]),
+        "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
+        "logger": "tensorboard",
+        "algorithm": {"class_name": "PPO", **alg},
+        "actor": actor_cfg(bool(ppo["obs_normalization"])),
+        "critic": critic_cfg(bool(ppo["obs_normalization"])),
+    }
+
+
+def latest_checkpoint(run_dir: str | Path) -> Path | None:
+    """The newest ``.pt`` in ``run_dir`` or one folder below (by iteration in its name, then mtime)."""
+    root = Path(run_dir)
+    found = list(root.glob("*.pt")) + list(root.glob("*/*.pt"))
+    if not found:
+        return None
+
+    def key(p: Path):
+        try:
+            it = int(p.stem.split("_")[-1])
+        except ValueError:
+            it = -1
+        return (it, p.stat().st_mtime)
+
+    return max(found, key=key)
+
+
+@dataclass
+class Phase:
+    name: str  # "tabletop" or "granular"
+    iterations: int
+    num_envs: int
+
+
+class EpisodeLog:
+    """Every finished training episode, appended to ``episodes.csv`` (phase, env_steps, success, length)."""
+
+    FIELDS = ("phase", "env_steps", "success", "length")
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.rows: list[dict] = []
+        if path.exists():
+            with path.open() as f:
+                self.rows = list(csv.DictReader(f))
+        self.env_steps = int(self.rows[-1]["env_steps"]) if self.rows else 0
+        self._pending: list[dict] = []
+
+    def trim(self, env_steps: int) -> None:
+        """Drop episodes that finished after ``env_steps`` (work lost with a killed run)."""
+        self.rows = [r for r in self.rows if int(r["env_steps"]) <= env_steps]
+        self.env_steps = env_steps
+        self._write_all()
+
+    def attach(self, env, phase: str) -> None:
+        """Wrap ``env.step`` so that finished episodes are recorded."""
+        step = env.step
+
+        def tracked(actions):
+            obs, rew, done, extras = step(actions)
+            self.env_steps += int(env.num_envs - int(env.paused.sum()))
+            ep = extras.get("episode")
+            if ep is not None and len(ep.get("success", [])):
+                for s, n in zip(ep["success"].tolist(), ep["length"].tolist()):
+                    self._pending.append({"phase": phase, "env_steps": self.env_steps, "success": int(s), "length": int(n)})
+            return obs, rew, done, extras
+
+        env.step = tracked
+
+    def flush(self) -> None:
+        if not self._pending:
+            return
+        new = not self.path.exists()
+        with self.path.open("a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=self.FIELDS)
+            if new:
+                w.writeheader()
+            w.writerows(self._pending)
+        self.rows += self._pending
+        self._pending = []
+
+    def _write_all(self) -> None:
+        with self.path.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=self.FIELDS)
+            w.writeheader()
+            w.writerows(self.rows)
+
+
+def _runner_class():
+    from rsl_rl.runners import OnPolicyRunner
+
+    class GeoRunner(OnPolicyRunner):
+        """OnPolicyRunner whose checkpoints carry what :func:`geodem_rl.policy.load_policy` and
+        ``--resume`` need, and which flushes the episode log with every checkpoint."""
+
+        geo_infos: dict = {}
+        episode_log: EpisodeLog | None = None
+
+        def save(self, path: str, infos: dict | None = None) -> None:
+            if self.episode_log is not None:
+                self.episode_log.flush()
+            extra = dict(self.geo_infos, env_steps=self.episode_log.env_steps if self.episode_log else 0)
+            super().save(path, {**extra, **(infos or {})})
+
+    return GeoRunner
+
+
+def _make_env(phase: Phase, args, seed: int):
+    from .config import TaskConfig, parse_objects
+    from .env import RetrievalEnv
+
+    cfg = TaskConfig(mode=phase.name, objects=parse_objects(args.objects), num_envs=phase.num_envs, seed=seed,
+                     physics=args.physics, beads=args.beads)
+    return RetrievalEnv(cfg, progress=True)
+
+
+def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: dict, init_from: Path | None,
+              resume_from: Path | None, run_dir: Path, seed: int) -> None:
+    """Train one phase over iterations [first, end): from ``resume_from`` (weights, optimiser and
+    iteration of a killed run), or fine-tuning ``init_from`` (weights only), or from scratch."""
+    import torch
+
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    env = _make_env(phase, args, seed)
+    log.attach(env, phase.name)
+    runner = _runner_class()(env, copy.deepcopy(train_cfg(ppo)), log_dir=str(run_dir / phase.name), device="cpu")
+    runner.geo_infos = {"obs_dim": env.num_obs, "actor_cfg": train_cfg(ppo)["actor"], "phase": phase.name,
+                        "preset": args.preset, "objects": args.objects, "physics": args.physics}
+    runner.episode_log = log
+    if resume_from is not None:
+        runner.load(str(resume_from))
+    elif init_from is not None:
+        runner.load(str(init_from), load_cfg={"actor": True, "critic": True, "optimizer": False, "iteration": False})
+    runner.current_learning_iteration = first
+    runner.learn(end - first)
+
+
+def plan(args) -> list[Phase]:
+    tab = Phase("tabletop", args.tabletop_iterations if args.preset == "geotact" else args.iterations, args.num_envs)
+    gran = Phase("granular", args.iterations, args.granular_num_envs or args.num_envs)
+    if args.preset == "geotact-tabletop":
+        return [tab]
+    if args.preset == "geotact-granular":
+        return [gran]
+    return [gran] if args.init_from else [tab, gran]
+
+
+def train(args) -> Path:
+    """Run (or resume) the preset's phases; returns the final checkpoint."""
+    run_dir = Path(args.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    ppo = dict(PPO_DEFAULTS, **args.ppo)
+    log = EpisodeLog(run_dir / "episodes.csv")
+    phases = plan(args)
+    names = [p.name for p in phases]
+    done_phases, resume_ckpt, resume_it = 0, None, 0
+    ckpt = latest_checkpoint(run_dir)
+    if args.resume and ckpt is not None:
+        import torch
+
+        saved = torch.load(ckpt, map_location="cpu", weights_only=False)
+        infos = saved.get("infos") or {}
+        if infos.get("phase") not in names:
+            raise ValueError(f"--resume: {ckpt} is from phase {infos.get('phase')!r}, not one of this preset's {names}")
+        done_phases, resume_ckpt, resume_it = names.index(infos["phase"]), ckpt, int(saved["iter"]) + 1
+        log.trim(int(infos.get("env_steps", 0)))
+        print(f"resuming from {ckpt} (next iteration {resume_it}, {log.env_steps} env steps kept)")
+    elif ckpt is not None:
+        raise ValueError(f"--run-dir {run_dir} already holds checkpoints ({ckpt.name}): pass --resume or another --run-dir")
+    else:
+        log.trim(0)
+    (run_dir / "run.json").write_text(json.dumps(vars(args), indent=2, default=str) + "\n")
+    init_from = Path(args.init_from) if args.init_from else None
+    start, last, t0 = 0, None, time.time()
+    for k, phase in enumerate(phases):
+        end = start + phase.iterations
+        if k < done_phases:  # finished before the kill: fine-tune from its last checkpoint
+            last = run_dir / phase.name / f"model_{end - 1}.pt"
+        else:
+            resume_here = resume_ckpt if k == done_phases else None
+            first = resume_it if resume_here is not None else start
+            if first < end:
+                print(f"phase {phase.name}: iterations {first}..{end - 1} with {phase.num_envs} envs")
+                run_phase(phase, first, end, args, log, ppo, None if resume_here else init_from, resume_here,
+                          run_dir, args.seed + 1000 * k)
+                log.flush()
+            last = run_dir / phase.name / f"model_{end - 1}.pt"
+        start, init_from = end, last
+    print(f"training done in {time.time() - t0:.0f} s, {log.env_steps} env steps; latest checkpoint: {last}")
+    return last
+
+
+def _ppo_overrides(items) -> dict:
+    out = {}
+    for item in items or []:
+        key, _, value = item.partition("=")
+        if key not in PPO_DEFAULTS or not value:
+            raise ValueError(f"--ppo {item!r}: allowed KEY=VALUE with KEY in {sorted(PPO_DEFAULTS)}")
+        kind = type(PPO_DEFAULTS[key])
+        out[key] = (value.lower() in ("1", "true", "yes")) if kind is bool else kind(value)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Train the GEOTACT policy with PPO (rsl-rl-lib).")
+    ap.add_argument("--preset", choices=PRESETS, default=None)
+    ap.add_argument("--objects", default=None, help="train, unseen, all or NAME[,NAME...]")
+    ap.add_argument("--num-envs", type=int, default=None)
+    ap.add_argument("--granular-num-envs", type=int, default=None, help="envs of the granular phase (default --num-envs)")
+    ap.add_argument("--iterations", type=int, default=None, help="PPO iterations (of the granular phase for geotact)")
+    ap.add_argument("--tabletop-iterations", type=int, default=None, help="pre-training iterations of geotact")
+    ap.add_argument("--init-from", default=None, help="geotact: fine-tune this checkpoint in granular media")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--physics", choices=["paper", "fast"], default="fast")
+    ap.add_argument("--beads", type=int, default=None, help="beads per env in granular media (default 4000)")
+    ap.add_argument("--run-dir", default=None)
+    ap.add_argument("--resume", action="store_true", help="continue the run in --run-dir from its latest checkpoint")
+    ap.add_argument("--arch", choices=["cpu", "cuda", "auto"], default=None, help="default: $GEODEM_ARCH or auto")
+    ap.add_argument("--ppo", nargs="*", metavar="KEY=VALUE", help=f"PPO overrides of {sorted(PPO_DEFAULTS)}")
+    ap.add_argument("--eval-trials", type=int, default=None, help="evaluate the final checkpoint (trials per object)")
+    args = ap.parse_args(argv)
+    main_job = args.preset is None
+    defaults = MAIN_JOB if main_job else {"objects": "train", "num_envs": 64, "iterations": 100,
+                                          "tabletop_iterations": 100, "beads": 4000, "eval_trials": 0,
+                                          "run_dir": "runs/" + (args.preset or "main"), "granular_num_envs": None}
+    for key, value in defaults.items():
+        if getattr(args, key, None) is None:
+            setattr(args, key, value)
+    try:
+        args.ppo = _ppo_overrides(args.ppo)
+        for name in ("num_envs", "iterations", "tabletop_iterations", "beads"):
+            if int(getattr(args, name)) < (0 if name == "beads" else 1):
+                raise ValueError(f"--{name.replace('_', '-')} = {getattr(args, name)} is out of range: allowed >= 1")
+        if args.init_from and not Path(args.init_from).is_file():
+            raise ValueError(f"--init-from {args.init_from}: no such checkpoint")
+        import geodem
+
+        if args.arch:
+            os.environ["GEODEM_ARCH"] = args.arch
+        geodem.init()
+        last = train(args)
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.eval_trials:
+        from .evaluate import evaluate, markdown_table
+
+        mode = "granular" if args.preset != "geotact-tabletop" else "tabletop"
+        res = evaluate("checkpoint", mode, args.objects, args.eval_trials, physics=args.physics, seed=args.seed + 7,
+                       num_envs=min(8, args.eval_trials), checkpoint=str(last), beads=args.beads)
+        res["method"] = args.preset
+        table = markdown_table(res)
+        out = Path(args.run_dir) / f"eval_{mode}.json"
+        out.write_text(json.dumps(res, indent=2) + "\n")
+        print(f"\n{args.preset} on {mode} ({args.eval_trials} trials per object)\n{table}\nresults: {out}")
+    print(f"run directory: {args.run_dir} (checkpoints, TensorBoard logs, episodes.csv)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

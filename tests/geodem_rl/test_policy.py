@@ -1,0 +1,156 @@
+"""The PPO policy: the multi-categorical distribution against brute force, the arctan MLP, and
+training runs (resume, checkpoint evaluation, the gym view with a trained policy)."""
+
+import csv
+import itertools
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from geodem_rl.policy import HIDDEN_DIMS, NVEC, Arctan, ArctanMLPModel, MultiCategorical, actor_cfg, load_policy
+
+
+def _joint(logits: torch.Tensor, nvec) -> dict[tuple, torch.Tensor]:
+    """Brute force: the probability of every joint action (product of per-head softmaxes), (B,)."""
+    heads = torch.split(logits, list(nvec), dim=-1)
+    probs = [torch.softmax(h.double(), -1) for h in heads]
+    out = {}
+    for combo in itertools.product(*[range(n) for n in nvec]):
+        p = torch.ones(logits.shape[0], dtype=torch.float64)
+        for k, c in enumerate(combo):
+            p = p * probs[k][:, c]
+        out[combo] = p
+    return out
+
+
+@pytest.mark.parametrize("nvec", [NVEC, (2, 3)])
+def test_log_prob_entropy_kl_match_brute_force(nvec):
+    g = torch.Generator().manual_seed(0)
+    d = MultiCategorical(len(nvec), nvec=nvec)
+    old_logits = 2.0 * torch.randn(5, sum(nvec), generator=g)
+    new_logits = old_logits + torch.randn(5, sum(nvec), generator=g)
+    joint_old, joint_new = _joint(old_logits, nvec), _joint(new_logits, nvec)
+    assert sum(joint_old.values()) == pytest.approx(torch.ones(5, dtype=torch.float64))
+    d.update(old_logits)
+    for combo, p in joint_old.items():
+        a = torch.tensor(combo, dtype=torch.float32).expand(5, len(nvec))
+        assert torch.allclose(d.log_prob(a).double(), p.log(), atol=1e-5)
+    entropy = -sum(p * p.log() for p in joint_old.values())
+    assert torch.allclose(d.entropy.double(), entropy, atol=1e-5)
+    kl = sum(joint_old[c] * (joint_old[c].log() - joint_new[c].log()) for c in joint_old)
+    assert torch.allclose(d.kl_divergence((old_logits,), (new_logits,)).double(), kl, atol=1e-5)
+    assert torch.all(d.kl_divergence((old_logits,), (old_logits,)).abs() < 1e-6)
+
+
+def test_samples_follow_the_probabilities_and_argmax_is_deterministic():
+    torch.manual_seed(1)
+    d = MultiCategorical(4)
+    logits = torch.tensor([[2.0, 0.0, -1.0, 0.0, 0.0, 0.0, -3.0, 3.0, 0.0, 1.0, -1.0]]).expand(20000, 11)
+    d.update(logits)
+    a = d.sample()
+    assert a.dtype == torch.float32 and a.shape == (20000, 4)
+    p0 = torch.softmax(logits[0, :3], -1)
+    freq = torch.stack([(a[:, 0] == k).float().mean() for k in range(3)])
+    assert torch.allclose(freq, p0, atol=0.015)
+    assert d.deterministic_output(logits[:1]).tolist() == [[0.0, 0.0, 1.0, 0.0]]
+    assert d.std.shape == (20000, 4) and torch.all(d.std >= 0)
+    assert d.mean[0, 2].item() == pytest.approx((torch.softmax(logits[0, 6:9], -1) * torch.arange(3.0)).sum().item(),
+                                                abs=1e-5)
+
+
+def test_initial_grasp_probability():
+    obs = TensorDict({"policy": torch.randn(7, 160)}, batch_size=[7])
+    cfg = dict(actor_cfg())
+    cfg.pop("class_name")
+    actor = ArctanMLPModel(obs, {"actor": ["policy"]}, "actor", 4, **cfg)
+    actor(obs, stochastic_output=True)
+    p_grasp = torch.softmax(actor.mlp(obs["policy"])[:, -2:], -1)[:, 1]
+    assert torch.allclose(p_grasp, torch.full((7,), 0.1), atol=0.02)
+
+
+def test_arctan_mlp_has_five_linear_layers_and_rsl_rl_keys():
+    from rsl_rl.models import MLPModel
+
+    obs = TensorDict({"policy": torch.zeros(2, 160)}, batch_size=[2])
+    ours = ArctanMLPModel(obs, {"actor": ["policy"]}, "actor", 1, hidden_dims=list(HIDDEN_DIMS))
+    theirs = MLPModel(obs, {"actor": ["policy"]}, "actor", 1, hidden_dims=list(HIDDEN_DIMS), activation="elu")
+    linear = [m for m in ours.mlp if isinstance(m, torch.nn.Linear)]
+    assert len(linear) == 5 and all(m.out_features == 256 for m in linear[:-1])
+    assert sum(isinstance(m, Arctan) for m in ours.mlp) == 4
+    assert set(ours.state_dict()) == set(theirs.state_dict())
+    x = torch.randn(3, 160)
+    h = x
+    for m in ours.mlp:
+        h = m(h)
+    manual = x
+    for k, lin in enumerate(linear):
+        manual = lin(manual)
+        if k < 4:
+            manual = torch.atan(manual)
+    assert torch.allclose(h, manual)
+
+
+def _train(tmp_path, *extra, iterations=2):
+    from geodem_rl.train import main
+
+    argv = ["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "4", "--iterations", str(iterations),
+            "--run-dir", str(tmp_path / "run"), "--seed", "0", "--ppo", "num_steps_per_env=3", "save_interval=1", *extra]
+    assert main(argv) == 0
+    return tmp_path / "run"
+
+
+def test_resume_continues_iterations_optimizer_and_episode_log(tmp_path):
+    run = _train(tmp_path, iterations=2)
+    ck = sorted((run / "tabletop").glob("model_*.pt"))
+    assert [p.name for p in ck] == ["model_0.pt", "model_1.pt"]
+    saved1 = torch.load(run / "tabletop" / "model_1.pt", weights_only=False)
+    steps_at_1 = saved1["infos"]["env_steps"]
+    with (run / "episodes.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert rows and all(int(r["env_steps"]) <= steps_at_1 for r in rows)
+    # a killed run leaves episodes after its last checkpoint behind: resume drops them
+    with (run / "episodes.csv").open("a") as f:
+        f.write(f"tabletop,{steps_at_1 + 999},1,3\n")
+    from geodem_rl.train import main
+
+    assert main(["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "4", "--iterations", "3",
+                 "--run-dir", str(run), "--resume", "--ppo", "num_steps_per_env=3", "save_interval=1"]) == 0
+    saved2 = torch.load(run / "tabletop" / "model_2.pt", weights_only=False)
+    assert saved2["iter"] == 2
+    assert saved2["infos"]["env_steps"] == steps_at_1 + 3 * 4
+    # the optimiser state was loaded: Adam's step count went on from the checkpoint's
+    step1 = max(s["step"] for s in saved1["optimizer_state_dict"]["state"].values())
+    step2 = max(s["step"] for s in saved2["optimizer_state_dict"]["state"].values())
+    updates = step1 / 2  # per iteration
+    assert float(step2) == pytest.approx(float(step1 + updates))
+    with (run / "episodes.csv").open() as f:
+        assert all(int(r["env_steps"]) <= saved2["infos"]["env_steps"] for r in csv.DictReader(f))
+    # a second run into the same folder without --resume is refused
+    assert main(["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "4", "--iterations", "1",
+                 "--run-dir", str(run)]) == 2
+
+
+def test_trained_checkpoint_drives_evaluate_and_the_gym_view(tmp_path):
+    import gymnasium as gym
+
+    import geodem_rl  # noqa: F401  (registers the gym id)
+    from geodem_rl.evaluate import main as evaluate_main
+
+    run = _train(tmp_path, iterations=1)
+    ckpt = run / "tabletop" / "model_0.pt"
+    assert evaluate_main(["--method", "checkpoint", "--checkpoint", str(ckpt), "--objects", "cube", "--trials", "2",
+                          "--num-envs", "2", "--json", str(tmp_path / "e.json")]) == 0
+    policy = load_policy(str(ckpt))
+    env = gym.make("geodem/Retrieval-v0", mode="tabletop", object="cube", seed=3)
+    obs, _ = env.reset(seed=3)
+    for _ in range(100):
+        action = policy(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))[0].numpy().astype(np.int64)
+        assert env.action_space.contains(action)
+        obs, reward, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    assert terminated or truncated
+    with pytest.raises(ValueError, match="does not exist"):
+        load_policy(str(tmp_path / "missing.pt"))
