@@ -3,7 +3,7 @@
     python -m geodem_rl.train                       # the README's main job (small curriculum, ~15 min)
     python -m geodem_rl.train --preset geotact-tabletop --objects cube --num-envs 64 --iterations 60 --run-dir runs/cube
     python -m geodem_rl.train --preset geotact --tabletop-iterations 300 --iterations 200 --run-dir runs/geotact
-    python -m geodem_rl.train --run-dir runs/geotact --resume          # continue a killed run
+    python -m geodem_rl.train --run-dir runs/geotact --resume          # continue a killed run (its run.json settings)
 
 Presets: ``geotact-tabletop`` (tabletop only), ``geotact-granular`` (granular media only, no
 curriculum) and ``geotact`` (tabletop pre-training for ``--tabletop-iterations``, then granular
@@ -40,9 +40,9 @@ import numpy as np
 from .policy import actor_cfg, critic_cfg
 
 PPO_DEFAULTS = {
-    "num_steps_per_env": 16,  # rollout length per env and iteration
+    "num_steps_per_env": 8,  # rollout length per env and iteration (64 envs: 512 transitions)
     "save_interval": 5,  # iterations between checkpoints
-    "learning_rate": 3e-4,
+    "learning_rate": 1e-3,
     "num_learning_epochs": 5,
     "num_mini_batches": 4,
     "clip_param": 0.2,
@@ -291,6 +291,13 @@ def main(argv=None) -> int:
     ap.add_argument("--ppo", nargs="*", metavar="KEY=VALUE", help=f"PPO overrides of {sorted(PPO_DEFAULTS)}")
     ap.add_argument("--eval-trials", type=int, default=None, help="evaluate the final checkpoint (trials per object)")
     args = ap.parse_args(argv)
+    saved_run = Path(args.run_dir or "") / "run.json"
+    if args.resume and args.run_dir and saved_run.is_file():  # the killed run's settings, unless given again
+        for key, value in json.loads(saved_run.read_text()).items():
+            if getattr(args, key, None) is None and key not in ("resume", "ppo"):
+                setattr(args, key, value)
+        if not args.ppo:
+            args.ppo = [f"{k}={v}" for k, v in (json.loads(saved_run.read_text()).get("ppo") or {}).items()]
     main_job = args.preset is None
     defaults = MAIN_JOB if main_job else {"objects": "train", "num_envs": 64, "iterations": 100,
                                           "tabletop_iterations": 100, "beads": 4000, "eval_trials": 0,

@@ -154,3 +154,27 @@ def test_trained_checkpoint_drives_evaluate_and_the_gym_view(tmp_path):
     assert terminated or truncated
     with pytest.raises(ValueError, match="does not exist"):
         load_policy(str(tmp_path / "missing.pt"))
+
+
+def test_running_success_and_training_curve_plot(tmp_path):
+    from geodem_rl.plots import main as plots_main
+    from geodem_rl.plots import running_success
+
+    s = np.array([0, 1, 1, 0, 1], dtype=float)
+    assert running_success(s, 2).tolist() == [0.0, 0.5, 1.0, 0.5, 0.5]
+    rng = np.random.default_rng(0)
+    for seed in range(2):
+        d = tmp_path / f"s{seed}"
+        d.mkdir()
+        with (d / "episodes.csv").open("w") as f:
+            f.write("phase,env_steps,success,length\n")
+            for k in range(400):
+                phase = "tabletop" if k < 200 else "granular"
+                f.write(f"{phase},{10 * (k + 1)},{int(rng.random() < k / 400)},5\n")
+    out = tmp_path / "curve.png"
+    assert plots_main(["curve", str(tmp_path / "s0"), str(tmp_path / "s1"), "--window", "50", "--out", str(out)]) == 0
+    from PIL import Image
+
+    img = np.asarray(Image.open(out).convert("L"), dtype=float)
+    assert img.std() > 10  # not a blank canvas
+    assert plots_main(["curve", str(tmp_path / "missing")]) == 2

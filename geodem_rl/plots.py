@@ -1,0 +1,127 @@
+"""Plots of training and evaluation results, as the paper draws them.
+
+    python -m geodem_rl.plots curve runs/geotact-s0 runs/geotact-s1 --out docs/results/curve.png
+    python -m geodem_rl.plots noise results/geotact_sweep.json results/a2g_sweep.json --out docs/results/noise.png
+
+- ``curve``: running success rate over the last ``--window`` training episodes (default 1000, the
+  paper's) against env steps, read from each run directory's ``episodes.csv``; several runs (seeds)
+  of one preset are drawn as their mean ± std on a common env-step grid; the tabletop → granular
+  switch of a curriculum run is marked with a vertical line.
+- ``noise``: average success against the force-noise half-width, one line per ``evaluate
+  --noise-sweep --json`` result.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["read_episodes", "running_success", "plot_curve", "plot_noise"]
+
+
+def read_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """``episodes.csv`` of a run: arrays phase (str), env_steps, success (0/1), length."""
+    path = Path(run_dir) / "episodes.csv"
+    if not path.exists():
+        raise ValueError(f"{path} does not exist: allowed a run directory written by geodem_rl.train")
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    return {"phase": np.array([r["phase"] for r in rows]),
+            "env_steps": np.array([int(r["env_steps"]) for r in rows], dtype=np.int64),
+            "success": np.array([int(r["success"]) for r in rows], dtype=np.float64),
+            "length": np.array([int(r["length"]) for r in rows], dtype=np.int64)}
+
+
+def running_success(success: np.ndarray, window: int) -> np.ndarray:
+    """Mean success over the last ``window`` episodes (fewer at the start), per episode."""
+    c = np.concatenate([[0.0], np.cumsum(success)])
+    idx = np.arange(1, len(success) + 1)
+    lo = np.maximum(0, idx - window)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+def plot_curve(run_dirs: list[str], out: str, window: int = 1000, label: str | None = None) -> dict:
+    """Training curve of runs (seeds) of one preset; returns the plotted summary."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [read_episodes(d) for d in run_dirs]
+    runs = [r for r in runs if len(r["success"])]
+    if not runs:
+        raise ValueError("no finished episodes in the given run directories")
+    end = min(int(r["env_steps"][-1]) for r in runs)
+    grid = np.linspace(0, end, 200)
+    curves = np.stack([np.interp(grid, r["env_steps"], running_success(r["success"], window)) for r in runs])
+    mean, std = curves.mean(0), curves.std(0)
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    ax.plot(grid, mean, label=label or f"{len(runs)} run(s)")
+    ax.fill_between(grid, mean - std, mean + std, alpha=0.25)
+    switches = []
+    for r in runs:
+        gran = np.nonzero(r["phase"] == "granular")[0]
+        tab = np.nonzero(r["phase"] == "tabletop")[0]
+        if len(gran) and len(tab):
+            switches.append(int(r["env_steps"][tab[-1]]))
+    if switches:
+        ax.axvline(np.mean(switches), color="k", ls="--", lw=1, label="tabletop → granular")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel(f"success (last {window} episodes)")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return {"env_steps": float(end), "final_mean": float(mean[-1]), "final_std": float(std[-1]), "runs": len(runs),
+            "switch_env_steps": float(np.mean(switches)) if switches else None}
+
+
+def plot_noise(results: list[str], out: str) -> None:
+    """Noise robustness: average success against force noise, one line per sweep JSON."""
+    from .evaluate import plot_sweep
+
+    loaded = []
+    for path in results:
+        res = json.loads(Path(path).read_text())
+        if "noise_sweep" not in res:
+            raise ValueError(f"{path} has no noise_sweep: allowed the JSON of evaluate --noise-sweep --json")
+        loaded.append(res)
+    plot_sweep(loaded, out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Training-curve and noise-robustness plots.")
+    sub = ap.add_subparsers(dest="what", required=True)
+    c = sub.add_parser("curve", help="running success of training runs (episodes.csv)")
+    c.add_argument("run_dirs", nargs="+")
+    c.add_argument("--window", type=int, default=1000)
+    c.add_argument("--label", default=None)
+    c.add_argument("--out", default="training_curve.png")
+    n = sub.add_parser("noise", help="success against force noise (evaluate --noise-sweep JSONs)")
+    n.add_argument("results", nargs="+")
+    n.add_argument("--out", default="noise_robustness.png")
+    args = ap.parse_args(argv)
+    try:
+        if args.what == "curve":
+            if args.window < 1:
+                raise ValueError(f"--window = {args.window} is out of range: allowed >= 1")
+            summary = plot_curve(args.run_dirs, args.out, args.window, args.label)
+            print(json.dumps(summary))
+        else:
+            plot_noise(args.results, args.out)
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"plot: {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
