@@ -140,6 +140,7 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
                          physics=physics, beads=beads)
         env = RetrievalEnv(cfg, progress=progress)
         policy = _policy(method, env, checkpoint)
+        label = getattr(policy, "name", method)
         for j, level in enumerate(levels):
             if level is not None:
                 env.cfg = replace(env.cfg, force_noise_n=float(level))
@@ -151,10 +152,10 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
             if first is not None:
                 first.finish()
         if on_object is not None and k < len(names) - 1:
-            on_object(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
-                              complete=False))
+            on_object(dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None,
+                                   t0, complete=False), policy=label))
     bar.close()
-    return _result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0)
+    return dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0), policy=label)
 
 
 def _result(method, mode, physics, trials, seed, levels, per_level, sweep: bool, t0: float, complete: bool = True) -> dict:
@@ -178,7 +179,7 @@ def markdown_table(result: dict) -> str:
     names = list(result["per_object"])
     head = "| method | " + " | ".join(n.replace("_", " ") for n in names) + " | avg |"
     rule = "|---|" + "---|" * (len(names) + 1)
-    row = f"| {result['method']} | " + " | ".join(f"{result['per_object'][n]:.2f}" for n in names) + \
+    row = f"| {result.get('policy', result['method'])} | " + " | ".join(f"{result['per_object'][n]:.2f}" for n in names) + \
           f" | {result['average']:.2f} |"
     return "\n".join([head, rule, row])
 
@@ -194,7 +195,7 @@ def plot_sweep(results: list[dict], path: str) -> None:
     for r in results:
         xs = [p["force_noise_n"] for p in r["noise_sweep"]]
         ys = [p["average"] for p in r["noise_sweep"]]
-        ax.plot(xs, ys, "o-", label=r["method"])
+        ax.plot(xs, ys, "o-", label=r.get("policy", r["method"]))
     ax.set_xlabel("force noise half-width (N)")
     ax.set_ylabel("average success")
     ax.set_ylim(0, 1)

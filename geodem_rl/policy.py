@@ -162,8 +162,9 @@ def critic_cfg(obs_normalization: bool = True) -> dict:
 class _Deterministic:
     """Arg-max actions of a trained actor: callable on observations (E, D) → actions (E, 4)."""
 
-    def __init__(self, actor: ArctanMLPModel):
+    def __init__(self, actor: ArctanMLPModel, name: str = "checkpoint"):
         self.actor = actor.eval()
+        self.name = name  # the training preset, for tables
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         from tensordict import TensorDict
@@ -193,4 +194,4 @@ def load_policy(path: str, env=None) -> _Deterministic:
     dummy = TensorDict({"policy": torch.zeros(1, obs_dim)}, batch_size=[1])
     actor = ArctanMLPModel(dummy, {"actor": ["policy"]}, "actor", len(NVEC), **cfg)
     actor.load_state_dict(saved["actor_state_dict"])
-    return _Deterministic(actor)
+    return _Deterministic(actor, str(infos.get("preset") or "checkpoint"))

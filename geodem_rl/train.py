@@ -327,7 +327,6 @@ def main(argv=None) -> int:
         mode = "granular" if args.preset != "geotact-tabletop" else "tabletop"
         res = evaluate("checkpoint", mode, args.objects, args.eval_trials, physics=args.physics, seed=args.seed + 7,
                        num_envs=min(8, args.eval_trials), checkpoint=str(last), beads=args.beads)
-        res["method"] = args.preset
         table = markdown_table(res)
         out = Path(args.run_dir) / f"eval_{mode}.json"
         out.write_text(json.dumps(res, indent=2) + "\n")
