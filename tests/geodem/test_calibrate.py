@@ -15,7 +15,10 @@ from geodem.config import ObjectConfig
 # far from the walls as on the default bed (a bead squeezed between a finger and a wall would read
 # as a pushing contact).
 SMALL_BED = geodem.BedConfig(count=2200, settle_time_s=0.6)
-OTHER_TRAJECTORY = ((1, 0, 0),) * 4 + ((0, -1, 0),) * 2 + ((0, 0, -15),) * 2 + ((-1, 1, 0),) * 2 + ((1, 0, 0),) * 3
+# 26 action steps, so that "at least 95 %" means what it says (one step above the threshold is allowed;
+# the largest bead force of a step is a noisy quantity, and the calibration's own maximum is one draw)
+OTHER_TRAJECTORY = (((1, 0, 0),) * 4 + ((0, -1, 0),) * 2 + ((0, 0, -15),) * 2 + ((-1, 1, 0),) * 2 + ((1, 0, 0),) * 3
+                    + ((0, 1, 0),) * 2 + ((0, 0, 15),) * 2 + ((1, 0, 0),) * 4 + ((-1, -1, 0),) * 2 + ((1, 0, 0),) * 3)
 
 
 @pytest.fixture(scope="module")
@@ -42,6 +45,6 @@ def test_pushing_a_buried_object_exceeds_threshold(calibration):
                   bed=replace(SMALL_BED, initial="settled", bank_size=1, gripper_inserted=True))
     scene = geodem.Scene(cfg, progress=False)
     x0 = scene.object_state()["x"][0].copy()
-    forces = drag(scene, ((1, 0, 0),) * 12)
+    forces = drag(scene, ((1, 0, 0),) * 16)  # the finger meets the cube after ~7 steps, then pushes it
     assert forces.max() > calibration["threshold_n"]
     assert np.linalg.norm(scene.object_state()["x"][0] - x0) > 0.01  # and the push moved it

@@ -95,7 +95,7 @@ def test_arctan_mlp_has_five_linear_layers_and_rsl_rl_keys():
 def _train(tmp_path, *extra, iterations=2):
     from geodem_rl.train import main
 
-    argv = ["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "4", "--iterations", str(iterations),
+    argv = ["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--iterations", str(iterations),
             "--run-dir", str(tmp_path / "run"), "--seed", "0", "--ppo", "num_steps_per_env=3", "save_interval=1", *extra]
     assert main(argv) == 0
     return tmp_path / "run"
@@ -115,11 +115,11 @@ def test_resume_continues_iterations_optimizer_and_episode_log(tmp_path):
         f.write(f"tabletop,{steps_at_1 + 999},1,3\n")
     from geodem_rl.train import main
 
-    assert main(["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "4", "--iterations", "3",
+    assert main(["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--iterations", "3",
                  "--run-dir", str(run), "--resume", "--ppo", "num_steps_per_env=3", "save_interval=1"]) == 0
     saved2 = torch.load(run / "tabletop" / "model_2.pt", weights_only=False)
     assert saved2["iter"] == 2
-    assert saved2["infos"]["env_steps"] == steps_at_1 + 3 * 4
+    assert saved2["infos"]["env_steps"] == steps_at_1 + 3 * 2
     # the optimiser state was loaded: Adam's step count went on from the checkpoint's
     step1 = max(s["step"] for s in saved1["optimizer_state_dict"]["state"].values())
     step2 = max(s["step"] for s in saved2["optimizer_state_dict"]["state"].values())
@@ -128,7 +128,7 @@ def test_resume_continues_iterations_optimizer_and_episode_log(tmp_path):
     with (run / "episodes.csv").open() as f:
         assert all(int(r["env_steps"]) <= saved2["infos"]["env_steps"] for r in csv.DictReader(f))
     # a second run into the same folder without --resume is refused
-    assert main(["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "4", "--iterations", "1",
+    assert main(["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--iterations", "1",
                  "--run-dir", str(run)]) == 2
 
 
