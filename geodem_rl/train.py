@@ -324,13 +324,18 @@ def main(argv=None) -> int:
     if args.eval_trials:
         from .evaluate import evaluate, markdown_table
 
-        mode = "granular" if args.preset != "geotact-tabletop" else "tabletop"
-        res = evaluate("checkpoint", mode, args.objects, args.eval_trials, physics=args.physics, seed=args.seed + 7,
-                       num_envs=min(8, args.eval_trials), checkpoint=str(last), beads=args.beads)
-        table = markdown_table(res)
-        out = Path(args.run_dir) / f"eval_{mode}.json"
-        out.write_text(json.dumps(res, indent=2) + "\n")
-        print(f"\n{args.preset} on {mode} ({args.eval_trials} trials per object)\n{table}\nresults: {out}")
+        # the final policy where it was trained last; a curriculum's tabletop policy on the table too
+        runs = [("granular" if args.preset != "geotact-tabletop" else "tabletop", last)]
+        tab = Path(args.run_dir) / "tabletop"
+        if args.preset == "geotact" and not args.init_from and latest_checkpoint(tab) is not None:
+            runs.insert(0, ("tabletop", latest_checkpoint(tab)))
+        for mode, ckpt in runs:
+            res = evaluate("checkpoint", mode, args.objects, args.eval_trials, physics=args.physics, seed=args.seed + 7,
+                           num_envs=min(8, args.eval_trials), checkpoint=str(ckpt), beads=args.beads)
+            table = markdown_table(res)
+            out = Path(args.run_dir) / f"eval_{mode}.json"
+            out.write_text(json.dumps(dict(res, checkpoint=str(ckpt)), indent=2) + "\n")
+            print(f"\n{ckpt} on {mode} ({args.eval_trials} trials per object)\n{table}\nresults: {out}")
     print(f"run directory: {args.run_dir} (checkpoints, TensorBoard logs, episodes.csv)")
     return 0
 
