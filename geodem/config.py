@@ -310,9 +310,14 @@ def _validate_parts(cfg: SceneConfig) -> None:
     for name in ("travel_speed_m_s", "closing_speed_m_s", "lift_speed_m_s"):
         _check(getattr(g, name) <= vmax, f"gripper.{name}", getattr(g, name),
                f"(0, sim.max_speed_m_s = {vmax:g}] m/s")
-    arm = 0.5 * g.max_opening_m + g.finger_radius_m
+    arm = finger_reach_m(g)
     _check(g.rotation_speed_rad_s * arm <= vmax, "gripper.rotation_speed_rad_s", g.rotation_speed_rad_s,
            f"(0, sim.max_speed_m_s / {arm:g} m = {vmax / arm:g}] rad/s")
+
+
+def finger_reach_m(g: "GripperConfig") -> float:
+    """Farthest finger surface from the gripper's yaw axis, m (fully open)."""
+    return 0.5 * g.max_opening_m + g.finger_radius_m
 
 
 def validate(cfg: SceneConfig) -> None:

@@ -11,7 +11,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from .beds import BedBank, bed_seed, lattice_positions
-from .config import SceneConfig, validate, validate_object_step
+from .config import SceneConfig, finger_reach_m, validate, validate_object_step
 from .engine import BeadEngine
 from .errors import ConfigError
 from .runtime import runtime_info
@@ -368,9 +368,8 @@ class Scene:
         rotation_speed = g.rotation_speed_rad_s if rotation_speed is None else rotation_speed
         _positive_scalar("speed", speed)
         _positive_scalar("rotation_speed", rotation_speed)
-        arm = 0.5 * g.max_opening_m + g.finger_radius_m  # farthest finger surface from the yaw axis, m
         self._finger_speed_ok("speed", speed, "m/s", 1.0)
-        self._finger_speed_ok("rotation_speed", rotation_speed, "rad/s", arm)
+        self._finger_speed_ok("rotation_speed", rotation_speed, "rad/s", finger_reach_m(g))
         n = int(np.ceil(max(np.linalg.norm(d) / speed, abs(rot) / rotation_speed) / self.dt - 1e-9))
         if n > 0:
             for e in self._env_ids(env_ids):

@@ -242,11 +242,12 @@ class RetrievalEnv(VecEnv):
         lifting = ids
         for k in range(_LIFT_CHUNKS):
             lifting = lifting[self._touching(lifting)]
+            if lifting.size == 0:
+                break
             m = (k + 1) * n // _LIFT_CHUNKS - k * n // _LIFT_CHUNKS
-            if lifting.size == 0 or m == 0:
-                continue
-            sc.step(m, env_ids=lifting)
-        lifted = np.isin(ids, lifting[self._touching(lifting)]) if lifting.size else np.zeros(len(ids), dtype=bool)
+            if m:
+                sc.step(m, env_ids=lifting)
+        lifted = np.isin(ids, lifting[self._touching(lifting)])
         obj = sc.object_state()["x"][ids].astype(np.float64)
         st = sc.gripper_state()
         rise = obj[:, 2] - z0

@@ -135,6 +135,12 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     per_level = [dict() for _ in levels]
     t0 = time.time()
     bar = tqdm(total=len(names) * trials * len(levels), desc=f"{method} {mode}", unit="ep", disable=not progress)
+    label = method
+
+    def result(complete: bool = True) -> dict:
+        return dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
+                            complete), policy=label)
+
     for k, name in enumerate(names):
         cfg = TaskConfig(mode=mode, objects=(name,), num_envs=min(num_envs, trials), seed=seed + 1000 * k,
                          physics=physics, beads=beads)
@@ -152,10 +158,9 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
             if first is not None:
                 first.finish()
         if on_object is not None and k < len(names) - 1:
-            on_object(dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None,
-                                   t0, complete=False), policy=label))
+            on_object(result(complete=False))
     bar.close()
-    return dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0), policy=label)
+    return result()
 
 
 def _result(method, mode, physics, trials, seed, levels, per_level, sweep: bool, t0: float, complete: bool = True) -> dict:

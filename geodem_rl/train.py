@@ -60,7 +60,8 @@ _MODEL_KEYS = ("obs_normalization",)
 
 PRESETS = ("geotact-tabletop", "geotact-granular", "geotact")
 
-# The README's main job (no arguments): a small real curriculum on CPU, about 15 minutes on 2 cores.
+# The README's main job (no arguments): a small real curriculum on CPU (measured 9–12 minutes on 2
+# cores), fine-tuned in a shallow 1500-bead bed to keep it short.
 MAIN_JOB = {"preset": "geotact", "objects": "cube", "num_envs": 32, "tabletop_iterations": 30, "iterations": 2,
             "granular_num_envs": 4, "beads": 1500, "eval_trials": 20, "run_dir": "runs/main"}
 
@@ -195,8 +196,9 @@ def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: di
     np.random.seed(seed)
     env = _make_env(phase, args, seed)
     log.attach(env, phase.name)
-    runner = _runner_class()(env, copy.deepcopy(train_cfg(ppo)), log_dir=str(run_dir / phase.name), device="cpu")
-    runner.geo_infos = {"obs_dim": env.num_obs, "actor_cfg": train_cfg(ppo)["actor"], "phase": phase.name,
+    cfg = train_cfg(ppo)
+    runner = _runner_class()(env, copy.deepcopy(cfg), log_dir=str(run_dir / phase.name), device="cpu")
+    runner.geo_infos = {"obs_dim": env.num_obs, "actor_cfg": cfg["actor"], "phase": phase.name,
                         "preset": args.preset, "objects": args.objects, "physics": args.physics}
     runner.episode_log = log
     if resume_from is not None:
@@ -293,11 +295,12 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     saved_run = Path(args.run_dir or "") / "run.json"
     if args.resume and args.run_dir and saved_run.is_file():  # the killed run's settings, unless given again
-        for key, value in json.loads(saved_run.read_text()).items():
+        saved = json.loads(saved_run.read_text())
+        for key, value in saved.items():
             if getattr(args, key, None) is None and key not in ("resume", "ppo"):
                 setattr(args, key, value)
         if not args.ppo:
-            args.ppo = [f"{k}={v}" for k, v in (json.loads(saved_run.read_text()).get("ppo") or {}).items()]
+            args.ppo = [f"{k}={v}" for k, v in (saved.get("ppo") or {}).items()]
     main_job = args.preset is None
     defaults = MAIN_JOB if main_job else {"objects": "train", "num_envs": 64, "iterations": 100,
                                           "tabletop_iterations": 100, "beads": 4000, "eval_trials": 0,
