@@ -6,8 +6,9 @@ seconds an episode spends in its start (bed restore + descend/shake/approach) an
 
 The bank of settled beds is built (or loaded) first and not timed. Then, for ``--num-envs`` envs of
 4000 beads (``--beads``) with the cube (``--object``):
-- episode start: ``reset()`` of every env (restore a banked bed, descend in ``paper``, shake, advance
-  1 cm per step until the first pushing contact), seconds per env (the envs run batched);
+- episode start: ``reset()`` of every env, seconds per env (the envs run batched), and its two parts:
+  the reset (draw the layout, restore a banked bed) and the approach (descend in ``paper``, shake,
+  advance 1 cm per step until the first pushing contact; re-drawn misses included);
 - action steps: ``--steps`` steps of seeded random moves (dx, dy, dθ; no grasp), env-steps/s =
   envs × steps / wall time; each step is one 1 cm / 15° action with the preset's substeps;
 - grasp-and-lift: every env closes, lifts and is judged at once, seconds per env.
@@ -35,6 +36,19 @@ def run(physics: str, num_envs: int, steps: int, beads: int, obj: str, seed: int
     env = RetrievalEnv(TaskConfig(mode="granular", objects=(obj,), num_envs=num_envs, seed=seed, physics=physics,
                                   beads=beads, max_episode_steps=steps + 1), progress=True)
     setup = time.perf_counter() - t0  # bank (built or loaded), compile, first episode start
+    spent = {"_draw": 0.0, "_approach": 0.0}  # the episode start's two parts, timed where they run
+
+    def timed(name):
+        method = getattr(env, name)
+
+        def wrapper(*args):
+            t = time.perf_counter()
+            out = method(*args)
+            spent[name] += time.perf_counter() - t
+            return out
+        return wrapper
+
+    env._draw, env._approach = timed("_draw"), timed("_approach")
     t0 = time.perf_counter()
     env.reset()
     start = time.perf_counter() - t0
@@ -52,6 +66,8 @@ def run(physics: str, num_envs: int, steps: int, beads: int, obj: str, seed: int
     return {"physics": physics, "num_envs": num_envs, "beads": beads, "object": obj, "steps": steps,
             "substeps_per_action": env._unit_substeps, "dt_s": sc.dt, "threads": sc.threads,
             "env_steps_per_s": num_envs * steps / moves, "episode_start_s_per_env": start / num_envs,
+            "reset_s_per_env": spent["_draw"] / num_envs, "approach_s_per_env": spent["_approach"] / num_envs,
+            "approach_misses": int(env.total_misses),
             "grasp_lift_s_per_env": grasp / num_envs, "episode_start_wall_s": start, "grasp_lift_wall_s": grasp,
             "setup_s": setup}
 
@@ -75,7 +91,8 @@ def main(argv=None) -> int:
     else:
         print(f"{res['physics']}: {res['num_envs']} envs × {res['beads']} beads, {res['threads']} threads: "
               f"{res['env_steps_per_s']:.2f} env-steps/s ({res['substeps_per_action']} substeps per action); "
-              f"episode start {res['episode_start_s_per_env']:.2f} s/env, grasp-and-lift {res['grasp_lift_s_per_env']:.2f} s/env")
+              f"episode start {res['episode_start_s_per_env']:.2f} s/env (reset {res['reset_s_per_env']:.2f}, "
+              f"approach {res['approach_s_per_env']:.2f}), grasp-and-lift {res['grasp_lift_s_per_env']:.2f} s/env")
     return 0
 
 

@@ -219,7 +219,9 @@ class BeadEngine:
         self.gr_steps_left = ti.field(ti.i32, shape=E)  # substeps left of the current move
         self.gr_closing = ti.field(ti.i32, shape=E)
         self.gr_object_force = ti.field(vec, shape=(E, 2))  # force of the object on each finger, N
-        self.gr_bead_squeeze = ti.field(ti.f32, shape=(E, 2))  # largest bead push outwards this substep, N
+        # the beads' total push outwards along the closing axis this substep, in fixed point
+        # (BEAD_PUSH_SCALE per N): integer sums are order-independent, so bit-identical for any thread count
+        self.gr_bead_push = ti.field(ti.i32, shape=(E, 2))
         self.gr_bead_max = ti.field(ti.f32, shape=(E, 2))  # largest bead force magnitude this substep, N
         self.gr_stalls = ti.field(ti.i32, shape=E)  # moves ended by the protective stop (diagnostic)
         self.bead_finger_shear = ti.field(vec, shape=(E, N, 2))

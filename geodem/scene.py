@@ -385,8 +385,10 @@ class Scene:
                               "(a finger no faster than sim.max_speed_m_s)")
 
     def close_gripper(self, env_ids, speed: float | None = None) -> None:
-        """Start closing the fingers (each at ``speed`` m/s) until the object pushes back with
-        ``gripper.force_limit_n`` or the fingers are fully closed; run it with :meth:`run_gripper`."""
+        """Engage the closing motor (each finger at ``speed`` m/s): the close ends when both fingers
+        carry ``gripper.force_limit_n`` (object and beads) or are fully closed; run it with
+        :meth:`run_gripper`. The motor stays engaged (force control, re-closing whenever the grip
+        relaxes, also during a lift) until the gripper is placed again."""
         self._require("gripper")
         speed = self.config.gripper.closing_speed_m_s if speed is None else speed
         _positive_scalar("speed", speed)

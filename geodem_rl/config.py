@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import geodem
-from geodem.config import BedConfig, GripperConfig, MaterialConfig, ObjectConfig, SceneConfig, SimConfig
+from geodem.config import BedConfig, GripperConfig, MaterialConfig, ObjectConfig, PairConfig, PairsConfig, SceneConfig, SimConfig
 from geodem.errors import ConfigError
 from geodem.layout import EpisodeLayout
 from geodem.shapes import ALL_OBJECTS, TRAIN_OBJECTS, UNSEEN_OBJECTS
@@ -124,6 +124,17 @@ def validate_task(cfg: TaskConfig) -> TaskConfig:
     return replace(cfg, objects=parse_objects(cfg.objects))
 
 
+# Both presets give the beads' contacts with the fingers and the object a rolling resistance
+# (PHYSICS.md's default is 0). Without it a bead pinched between a finger and the object is a free
+# ball bearing: it carries the grip's normal force but no shear, so the object slides out of the grip
+# on the lift. Real beads are neither perfect spheres nor rigid; 0.1 (cdt) is the usual DEM value for
+# plastic grains. Measured (centred scripted grasps of the buried cube, fast preset, 4 beds): with 0
+# none lifted, with 0.1 the two grasps centred within 7 mm lifted it the full 0.15 m.
+BEAD_ROLLING_FRICTION = 0.1
+TASK_PAIRS = PairsConfig(bead_object=PairConfig(0.5, 0.3, BEAD_ROLLING_FRICTION),
+                         bead_finger=PairConfig(0.5, 0.3, BEAD_ROLLING_FRICTION))
+
+
 def _physics(preset: str, mode: str) -> tuple[MaterialConfig, SimConfig, GripperConfig]:
     if preset == "paper":
         return MaterialConfig(), SimConfig(dt_s=1e-4), GripperConfig(enabled=True)
@@ -148,7 +159,7 @@ def scene_config(cfg: TaskConfig) -> SceneConfig:
             bed = BedConfig(count=cfg.beads, initial="settled", gripper_inserted=cfg.physics == "fast")
         else:
             bed = BedConfig(count=0, initial="lattice")
-        base = SceneConfig(bead=beads, bed=bed, sim=sim, gripper=grip)
+        base = SceneConfig(bead=beads, bed=bed, sim=sim, gripper=grip, pairs=TASK_PAIRS)
     bed = base.bed
     if cfg.mode == "granular":
         bed = replace(bed, bank_size=cfg.beds_per_object * len(cfg.objects), initial="settled")

@@ -9,7 +9,7 @@ v ← v + (F/m + g) dt, ω ← ω + τ/I dt, x ← x + v dt.
 import taichi as ti
 
 from ..contact import clear_history, hertz_mindlin
-from .gripper import finger_contact, finger_near
+from .gripper import BEAD_PUSH_SCALE, finger_contact, finger_near
 from .guards import report_guard
 from .rigid import clump_forces, clump_world
 
@@ -94,10 +94,12 @@ def advance_bead(st: ti.template(), e, i, par, record):
             if record or finger_near(st, e, fi, xi, r):  # a recording substep also clears old readings
                 f, t, point, delta = finger_contact(st, e, fi, xi, vi, wi, r, st.bead_finger_shear, i, st.law_bf)
                 if delta > 0.0:
-                    # the largest bead force on this finger, and its squeeze outwards along the closing
-                    # axis (a max is order-independent: bit-identical for any thread count)
+                    # the largest bead force on this finger, and the beads' total push outwards along
+                    # the closing axis (a max and an integer sum are order-independent: bit-identical
+                    # for any thread count)
                     ey = st.gr_axes[e]
-                    ti.atomic_max(st.gr_bead_squeeze[e, fi], -f.dot(ey) if fi == 0 else f.dot(ey))
+                    push = -f.dot(ey) if fi == 0 else f.dot(ey)
+                    ti.atomic_add(st.gr_bead_push[e, fi], ti.cast(ti.round(push * BEAD_PUSH_SCALE), ti.i32))
                     ti.atomic_max(st.gr_bead_max[e, fi], f.norm())
                 if record:
                     if delta > 0.0:

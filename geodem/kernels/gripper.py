@@ -11,7 +11,9 @@ import taichi as ti
 
 from ..contact import clear_history, hertz_mindlin
 
-__all__ = ["finger_axes", "set_axes", "finger_segment", "finger_near", "finger_contact", "update_gripper", "read_tactile"]
+__all__ = ["BEAD_PUSH_SCALE", "finger_axes", "set_axes", "finger_segment", "finger_near", "finger_contact", "update_gripper", "read_tactile"]
+
+BEAD_PUSH_SCALE = 1.0e4  # fixed-point units per N of the beads' summed push on a finger (0.1 mN)
 
 
 @ti.func
@@ -90,17 +92,21 @@ def update_gripper(st: ti.template(), e):
     """Advance env e's gripper by one substep of its commanded motion (kinematic, velocity-driven).
 
     A translation/rotation runs for ``gr_steps_left`` substeps, or stops early when a finger meets
-    more than ``gripper.stall_force_n`` (the object's total force or one bead's); closing runs until
-    the object presses on both fingers with the force limit (or on one with the stall force), or until
-    the fingers are fully closed. While a single bead is squeezed at the limit (trapped between finger
-    and object) the fingers hold still — force control, as the real gripper's — and go on closing
-    once it has slipped away, so the kinematic finger never crushes it.
+    more than ``gripper.stall_force_n`` (the object's total force, or one bead's while the fingers
+    do not grip). Closing is a force-controlled motor, as a real parallel gripper's: each finger's
+    load is the object's force on it (magnitude) plus the beads' summed push outwards along the
+    closing axis; the fingers close while the two loads together are below twice
+    ``gripper.force_limit_n`` and neither carries the stall force, and hold otherwise — through the
+    lift too, closing further whenever the grip relaxes. The closing *command* ends (``closing``
+    false) once both fingers carry the force limit or the fingers are fully closed.
     """
     if st.gr_steps_left[e] > 0:
         # protective stop (as an arm's): a move ends where an open finger meets more than the stall
-        # force from the object, or any finger from one bead; a held object (its grip, and the jerk of
-        # the lift starting) does not count
-        stall = ti.max(st.gr_bead_max[e, 0], st.gr_bead_max[e, 1])
+        # force from the object, or a finger not gripping from one bead; a held object and the
+        # beads pinched in a grip (their squeeze, and the jerk of the lift starting) do not count
+        stall = 0.0
+        if st.gr_open_rate[e] == 0.0:
+            stall = ti.max(st.gr_bead_max[e, 0], st.gr_bead_max[e, 1])
         if st.gr_open[e] >= st.max_opening - 1e-6:  # open: any object force (a wedged object too)
             stall = ti.max(stall, ti.max(st.gr_object_force[e, 0].norm(), st.gr_object_force[e, 1].norm()))
         if stall >= st.stall_force:
@@ -116,20 +122,23 @@ def update_gripper(st: ti.template(), e):
         if st.gr_steps_left[e] == 0:
             st.gr_vel[e] = ti.Vector([0.0, 0.0, 0.0])
             st.gr_yaw_rate[e] = 0.0
-    if st.gr_closing[e]:
-        # a grip is the object pressing on *both* fingers (one finger alone only pushes it, and its
-        # impact spike must not end the closing); the whole force counts (a ball pressed into the
-        # floor pushes back mostly downwards); one finger beyond the stall force stops it too
-        f0 = st.gr_object_force[e, 0].norm()
-        f1 = st.gr_object_force[e, 1].norm()
-        bead = ti.max(st.gr_bead_squeeze[e, 0], st.gr_bead_squeeze[e, 1])
-        if ti.min(f0, f1) >= st.force_limit or ti.max(f0, f1) >= st.stall_force or st.gr_open[e] <= st.min_opening:
+    if st.gr_open_rate[e] != 0.0:  # the closing motor is engaged (from close_gripper until the gripper is placed)
+        # each finger's load: the object's whole force on it (a ball pressed into the floor pushes
+        # back mostly downwards) plus the beads' push against the closing
+        f0 = st.gr_object_force[e, 0].norm() + st.gr_bead_push[e, 0] / BEAD_PUSH_SCALE
+        f1 = st.gr_object_force[e, 1].norm() + st.gr_bead_push[e, 1] / BEAD_PUSH_SCALE
+        closed = st.gr_open[e] <= st.min_opening
+        # the closing ends at a grip, a load on *both* fingers (one finger alone only pushes, and its
+        # impact spike must not end it), or fully closed
+        if (ti.min(f0, f1) >= st.force_limit) or closed:
             st.gr_closing[e] = 0
-            st.gr_open_rate[e] = 0.0
-        elif bead < st.force_limit:  # a trapped bead at the limit: hold (force control) until it escapes
+        # force control: the motor closes while the fingers' loads together are below twice the
+        # force limit and neither finger carries the stall force, and holds still otherwise; it
+        # goes on closing whenever the load relaxes (beads flowing away, during the lift too)
+        if f0 + f1 < 2.0 * st.force_limit and ti.max(f0, f1) < st.stall_force and not closed:
             st.gr_open[e] = ti.max(st.gr_open[e] + st.gr_open_rate[e] * st.dt, st.min_opening)
     for fi in ti.static(range(2)):
-        st.gr_bead_squeeze[e, fi] = 0.0
+        st.gr_bead_push[e, fi] = 0
         st.gr_bead_max[e, fi] = 0.0
 
 

@@ -60,6 +60,9 @@ def test_scripted_grasp_lifts_the_cube(table):
     table.run_gripper(20000)
     opening = table.gripper_state()["opening"][0]
     assert opening < 0.05 + 2 * 0.014 and opening > 0.05 + 2 * 0.014 - 0.004  # stopped on the cube
+    grip = np.linalg.norm(table.gripper_state()["object_force"][0], axis=1)
+    g = table.config.gripper
+    assert (grip >= g.force_limit_n).all() and (grip < g.stall_force_n).all()  # both fingers at the force limit
     table.run_gripper(table.move_gripper(None, (0.0, 0.0, 0.15)) + 1)
     x1 = table.object_state()["x"][0]
     assert x1[2] - x0[2] > 0.08
@@ -115,3 +118,21 @@ def test_busy_envs_step_alone_with_the_same_result():
     np.testing.assert_array_equal(gr_a["pos"][0], gr_b["pos"][0])
     np.testing.assert_array_equal(tac_a["net"][0], tac_b["net"][0])
     assert sub_a[0] == sub_b[0] == sub_a[1] and sub_b[1] == 0
+
+
+def test_fingers_close_through_loose_beads_and_feel_them():
+    """The closing motor counts the beads' push on each finger but closes through a loose bed (no
+    object): the beads never stall it, and each finger reads them pushing back against the closing."""
+    from geodem.calibrate import calibration_scene_config
+
+    bed = BedConfig(count=2200, settle_time_s=0.6)  # the calibration tests' banked bed
+    scene = geodem.Scene(calibration_scene_config(0, bed), progress=False)
+    g = scene.config.gripper
+    opening0 = scene.gripper_state()["opening"][0]
+    scene.close_gripper(None)
+    scene.step(200)
+    assert (scene.tactile()["net"][0, :, 0] < 0.0).all()  # each finger pushed back, outwards
+    scene.run_gripper(int(1.5 * opening0 / (2 * g.closing_speed_m_s) / scene.dt), chunk=100)
+    st = scene.gripper_state()
+    assert not st["closing"][0] and st["opening"][0] < opening0 - 0.04  # well past the first beads
+    assert st["stalls"][0] == 0
