@@ -33,6 +33,11 @@ __all__ = ["BeadEngine"]
 ERR_BARRIER = 4
 _N_CODES = 5
 _SPIN_LIMIT = 2_000_000_000  # ≈ 30 s of spinning: a worker that never arrives is an error, not a hang
+# The fused CPU driver runs many envs in blocks of at most this many beads and clump spheres (at
+# least one env), one block after another for the whole call, so that a block's working set stays in
+# cache. Measured (settle bed, 2 threads, 1000 substeps): one 4000-bead env 9.2e6 particle-steps/s;
+# 16 envs in one launch 8.0e6, in blocks of 4 envs 8.8e6, one env per block 9.9e6
+_BLOCK_ITEMS = 6_000
 
 
 def _planes(cfg: SceneConfig) -> list[tuple[tuple[float, float, float], float]]:
@@ -170,6 +175,7 @@ class BeadEngine:
         # The envs a run advances (the others keep their state and their time): ids and a mask
         self.active_ids = ti.field(ti.i32, shape=E)
         self.active = ti.field(ti.i32, shape=E)
+        self.carry = ti.field(ti.i32, shape=E)  # envs whose state must move to the other buffer
         self.n_active = E
         self.active_ids.from_numpy(np.arange(E, dtype=np.int32))
         self.active.fill(1)
@@ -386,22 +392,30 @@ class BeadEngine:
             read_tactile(self, e, 1)
 
     # ----------------------------------------------------------------------------------------------
-    def run(self, n_sub: int, env_ids: np.ndarray | None = None) -> int:
+    def run(self, n_sub: int, env_ids: np.ndarray | None = None) -> np.ndarray | int:
         """Advance the envs ``env_ids`` (sorted, unique; all if None) by up to ``n_sub`` substeps and
-        return how many ran: a tripped guard stops the run after the substep that tripped it (then
-        call :meth:`check`). The other envs keep their state; each env's physics is independent of
-        which others run beside it (bit-identical either way)."""
+        return how many each ran (array over ``env_ids``): a tripped guard stops the run after the
+        substep that tripped it (then call :meth:`check`); the CPU driver runs the envs in blocks
+        of ~``_BLOCK_ITEMS`` beads one after another, and a trip leaves the later blocks unrun. The
+        other envs keep their state; each env's physics is independent of which others run beside
+        it (bit-identical either way)."""
         if n_sub <= 0:
             return 0
         ids = np.arange(self.n_envs, dtype=np.int32) if env_ids is None else np.asarray(env_ids, dtype=np.int32)
         if ids.size == 0:
             return 0
-        self._select(ids)
+        done = np.zeros(self.n_envs, dtype=np.int64)  # substeps each env ran
         if self.driver == "cpu":
-            self.barrier_count[None] = 0
-            self._run_fused(n_sub, self.cur, self.n_active)
-            done = int(self.steps_done[None])
+            per_block = max(1, _BLOCK_ITEMS // max(1, self.n_beads + self.n_clump_items))
+            for block in np.array_split(ids, -(-ids.size // per_block)):
+                self._select(block)
+                self.barrier_count[None] = 0
+                self._run_fused(n_sub, self.cur, self.n_active)
+                done[block] = int(self.steps_done[None])
+                if int(self.err_code[None]) != 0:
+                    break  # a tripped guard stops the call: the blocks left run nothing
         else:
+            self._select(ids)
             self.steps_done[None] = 0
             for s in range(n_sub):
                 par = (self.cur + s) % 2
@@ -413,15 +427,22 @@ class BeadEngine:
                 self._phase_forces(par, int(s == n_sub - 1))
                 if self.has_object or self.has_gripper:
                     self._phase_bodies(par)
-            done = int(self.steps_done[None])
+            done[ids] = int(self.steps_done[None])
             if int(self.err_code[None]) == 0:
                 self.n_need[None] = 0
-        if done % 2 and self.n_active < self.n_envs:
-            self._carry_idle(self.cur)  # idle envs' state must sit in the buffer that becomes current
-        self.cur = (self.cur + done) % 2
+        # every env's state must sit in the buffer that becomes current: the parity of the last
+        # block that ran (all of them, unless a guard tripped); others' (idle envs, blocks that ran
+        # a different count) move over
+        ran = done[ids]
+        final = (self.cur + int(ran[ran > 0][-1] if (ran > 0).any() else 0)) % 2
+        carry = ((self.cur + done) % 2) != final
+        if carry.any():
+            self.carry.from_numpy(carry.astype(np.int32))
+            self._carry_envs(1 - final)
+        self.cur = final
         if self.has_gripper:
             self._tactile()
-        return done
+        return done[ids]
 
     def _select(self, ids: np.ndarray) -> None:
         if ids.size != self.n_active or not np.array_equal(self.active_ids.to_numpy()[: ids.size], ids):
@@ -436,9 +457,10 @@ class BeadEngine:
         self.n_need[None] = int(self.need_rebuild.to_numpy()[ids].sum())
 
     @ti.kernel
-    def _carry_idle(self, src: ti.i32):
+    def _carry_envs(self, src: ti.i32):
+        """Copy the state of the envs marked in ``carry`` from buffer src to the other one."""
         for e, i in ti.ndrange(self.n_envs, self.x.shape[2]):
-            if not self.active[e]:
+            if self.carry[e]:
                 self.x[1 - src, e, i] = self.x[src, e, i]
                 self.v[1 - src, e, i] = self.v[src, e, i]
                 self.w[1 - src, e, i] = self.w[src, e, i]

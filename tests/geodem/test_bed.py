@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import geodem
+import geodem.engine as geodem_engine
 from geodem.beds import bed_seed, cache_dir, lattice_positions
 
 R = 0.007
@@ -339,10 +340,13 @@ def test_other_seed_builds_another_bank_file(banked):
     assert other.bead_positions().shape == (3, 50, 3)
 
 
-@pytest.mark.parametrize("driver", ["cpu", "phases"])
-def test_stepping_a_subset_of_envs_matches_stepping_all(twin, driver):
+@pytest.mark.parametrize("driver,block_items", [("cpu", None), ("cpu", 1), ("phases", None)])
+def test_stepping_a_subset_of_envs_matches_stepping_all(twin, driver, block_items, monkeypatch):
     """Envs left out of a step keep their state and clock; the stepped ones (odd substep counts
-    included, so the double buffers flip for some envs only) evolve exactly as in a full step."""
+    included, so the double buffers flip for some envs only) evolve exactly as in a full step —
+    also when the CPU driver runs them one env per block (``block_items`` = 1)."""
+    if block_items is not None:
+        monkeypatch.setattr(geodem_engine, "_BLOCK_ITEMS", block_items)
     _, _, initial, snaps, _ = twin
     scene = geodem.Scene(CFG3, driver=driver)
     scene.step(123, env_ids=[1])
