@@ -8,7 +8,7 @@ together) and the settled bed of env 0: top (max z + r), solid fraction in the s
 floor, kinetic energy at the end, escaped beads (all envs).
 
   python benchmarks/steps_per_sec.py --scene settle-4000 --threads 2 --json
-  python benchmarks/steps_per_sec.py --series                 # num_envs 1/4/16 × 4000 beads
+  python benchmarks/steps_per_sec.py --series --repeats 5     # num_envs 1/4/16 × 4000 beads, interleaved rounds
   python benchmarks/steps_per_sec.py --anchor liggghts        # LIGGGHTS in the same run, ratio
   python benchmarks/steps_per_sec.py --scene gripper-4000 --vs-bed   # object + moving gripper vs bed only
 """
@@ -117,6 +117,44 @@ def run_geodem(name: str, num_envs: int, repeats: int, progress: bool) -> dict:
     return out
 
 
+def run_series(rounds: int, progress: bool) -> list[dict]:
+    """settle-4000 × num_envs 1, 4 and 16, measured interleaved: after each scene's settle steps,
+    ``rounds`` rounds time every scene in turn on the same number of bead-steps (TIMED_STEPS / n
+    substeps), so the machine's drift hits all three alike; each scene's throughput is its best
+    round, and its efficiency the median over rounds of its throughput / the 1-env scene's."""
+    import geodem
+    from geodem.beds import lattice_positions
+
+    counts = (1, 4, 16)
+    lx, ly, _ = SCENES["settle-4000"]
+    scenes = []
+    for n in counts:
+        cfg = scene_config("settle-4000", n)
+        scene = geodem.Scene(cfg)
+        scene.set_beads(None, lattice_positions(cfg.bed, np.random.default_rng(12345)))
+        scene.step(SETTLE_STEPS)
+        scenes.append(scene)
+    rates = np.zeros((rounds, len(counts)))
+    for k in range(rounds):
+        for j, (n, scene) in enumerate(zip(counts, scenes)):
+            steps = TIMED_STEPS // n
+            t0 = time.perf_counter()
+            scene.step(steps)
+            rates[k, j] = n * scene.num_beads * steps / (time.perf_counter() - t0)
+        if progress:
+            print(f"  round {k + 1}/{rounds}: " + ", ".join(f"{n} envs {r:.3g}" for n, r in zip(counts, rates[k])),
+                  file=sys.stderr)
+    out = []
+    for j, (n, scene) in enumerate(zip(counts, scenes)):
+        x = scene.bead_positions()
+        out.append({"scene": "settle-4000", "engine": "geodem", "particle_steps_per_s": float(rates[:, j].max()),
+                    "efficiency_vs_1_env": float(np.median(rates[:, j] / rates[:, 0])),
+                    **bed_figures(x[0], lx, ly), "kinetic_energy_j": float(scene.kinetic_energy()[0]),
+                    "escaped": escaped(x, lx, ly), "n_particles": scene.num_beads, "num_envs": n,
+                    "threads": scene.threads, "arch": scene.arch, "driver": scene.driver})
+    return out
+
+
 def run_liggghts(name: str, ranks: int, repeats: int) -> dict:
     """LIGGGHTS on the same scene from a writable copy of the anchors folder (best of ``repeats``)."""
     if shutil.which("liggghts") is None or shutil.which("mpirun") is None:
@@ -152,7 +190,7 @@ def main(argv=None) -> None:
     ap.add_argument("--arch", choices=["cpu", "cuda", "auto"], default=None, help="default: $GEODEM_ARCH or auto")
     ap.add_argument("--num-envs", type=int, default=1)
     ap.add_argument("--repeats", type=int, default=1, help="timed repetitions; the best is reported")
-    ap.add_argument("--series", action="store_true", help="batched series: num_envs 1, 4, 16 × settle-4000")
+    ap.add_argument("--series", action="store_true", help="batched series: num_envs 1, 4, 16 × settle-4000, timed in interleaved rounds (--repeats, at least 3)")
     ap.add_argument("--anchor", choices=["liggghts"], default=None,
                     help="also run LIGGGHTS (ranks = threads) in this run and print the ratio")
     ap.add_argument("--vs-bed", action="store_true", help="also run settle-4000 and print the ratio to it")
@@ -166,11 +204,7 @@ def main(argv=None) -> None:
     info = geodem.init(arch=args.arch, threads=args.threads)
     results = []
     if args.series:
-        for n in (1, 4, 16):
-            results.append(run_geodem("settle-4000", n, args.repeats, not args.json))
-        base = results[0]["particle_steps_per_s"]
-        for r in results:
-            r["efficiency_vs_1_env"] = r["particle_steps_per_s"] / base
+        results = run_series(max(args.repeats, 3), not args.json)
     else:
         results.append(run_geodem(args.scene, args.num_envs, args.repeats, not args.json))
     if args.vs_bed:
