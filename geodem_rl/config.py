@@ -24,7 +24,7 @@ PHYSICS_PRESETS = ("paper", "fast")
 # the largest grouped contact force of ``python -m geodem.calibrate`` on that preset's bed (README,
 # "Calibration"). On the table there are no ubiquitous (bead) contacts: whatever the finger feels is
 # the object, and sliding a 0.1 kg cube takes only ~0.4 N, so the table's filter only drops noise.
-CALIBRATED_THRESHOLD_N = {"paper": 5.0, "fast": 4.0}  # measured: 4.61 N and 3.68 N
+CALIBRATED_THRESHOLD_N = {"paper": 5.0, "fast": 4.0}  # measured: 4.61 N and 3.68 N (fast with TASK_PAIRS: 3.41 N)
 TABLETOP_THRESHOLD_N = 0.1
 
 PRESET_NOTES = {
