@@ -72,7 +72,6 @@ def run_geodem(name: str, num_envs: int, repeats: int, progress: bool) -> dict:
     from geodem.beds import lattice_positions
 
     cfg = scene_config(name, num_envs)
-    lx, ly, _ = SCENES[name]
     scene = geodem.Scene(cfg)
     start = lattice_positions(cfg.bed, np.random.default_rng(12345))
     best = None
@@ -99,22 +98,17 @@ def run_geodem(name: str, num_envs: int, repeats: int, progress: bool) -> dict:
             print(f"  rep {rep + 1}/{repeats}: settle {t1 - t0:.2f} s, timed {wall:.2f} s", file=sys.stderr)
         if best is None or wall < best:
             best = wall
+    return {**scene_figures(scene, name, num_envs * cfg.bed.count * TIMED_STEPS / best), "timed_wall_s": best}
+
+
+def scene_figures(scene, name: str, rate: float) -> dict:
+    """A geodem result: its throughput (particle-steps/s), env 0's settled bed, escaped beads (all envs)."""
+    lx, ly, _ = SCENES[name]
     x = scene.bead_positions()
-    out = {
-        "scene": name,
-        "engine": "geodem",
-        "particle_steps_per_s": num_envs * cfg.bed.count * TIMED_STEPS / best,
-        "timed_wall_s": best,
-        **bed_figures(x[0], lx, ly),
-        "kinetic_energy_j": float(scene.kinetic_energy()[0]),
-        "escaped": escaped(x, lx, ly),
-        "n_particles": cfg.bed.count,
-        "num_envs": num_envs,
-        "threads": scene.threads,
-        "arch": scene.arch,
-        "driver": scene.driver,
-    }
-    return out
+    return {"scene": name, "engine": "geodem", "particle_steps_per_s": rate, **bed_figures(x[0], lx, ly),
+            "kinetic_energy_j": float(scene.kinetic_energy()[0]), "escaped": escaped(x, lx, ly),
+            "n_particles": scene.num_beads, "num_envs": scene.num_envs, "threads": scene.threads,
+            "arch": scene.arch, "driver": scene.driver}
 
 
 def run_series(rounds: int, progress: bool) -> list[dict]:
@@ -126,7 +120,6 @@ def run_series(rounds: int, progress: bool) -> list[dict]:
     from geodem.beds import lattice_positions
 
     counts = (1, 4, 16)
-    lx, ly, _ = SCENES["settle-4000"]
     scenes = []
     for n in counts:
         cfg = scene_config("settle-4000", n)
@@ -144,15 +137,8 @@ def run_series(rounds: int, progress: bool) -> list[dict]:
         if progress:
             print(f"  round {k + 1}/{rounds}: " + ", ".join(f"{n} envs {r:.3g}" for n, r in zip(counts, rates[k])),
                   file=sys.stderr)
-    out = []
-    for j, (n, scene) in enumerate(zip(counts, scenes)):
-        x = scene.bead_positions()
-        out.append({"scene": "settle-4000", "engine": "geodem", "particle_steps_per_s": float(rates[:, j].max()),
-                    "efficiency_vs_1_env": float(np.median(rates[:, j] / rates[:, 0])),
-                    **bed_figures(x[0], lx, ly), "kinetic_energy_j": float(scene.kinetic_energy()[0]),
-                    "escaped": escaped(x, lx, ly), "n_particles": scene.num_beads, "num_envs": n,
-                    "threads": scene.threads, "arch": scene.arch, "driver": scene.driver})
-    return out
+    return [{**scene_figures(scene, "settle-4000", float(rates[:, j].max())),
+             "efficiency_vs_1_env": float(np.median(rates[:, j] / rates[:, 0]))} for j, scene in enumerate(scenes)]
 
 
 def run_liggghts(name: str, ranks: int, repeats: int) -> dict:

@@ -411,7 +411,8 @@ class BeadEngine:
                 self._select(block)
                 self.barrier_count[None] = 0
                 self._run_fused(n_sub, self.cur, self.n_active)
-                done[block] = int(self.steps_done[None])
+                last = int(self.steps_done[None])
+                done[block] = last
                 if int(self.err_code[None]) != 0:
                     break  # a tripped guard stops the call: the blocks left run nothing
         else:
@@ -427,14 +428,14 @@ class BeadEngine:
                 self._phase_forces(par, int(s == n_sub - 1))
                 if self.has_object or self.has_gripper:
                     self._phase_bodies(par)
-            done[ids] = int(self.steps_done[None])
+            last = int(self.steps_done[None])
+            done[ids] = last
             if int(self.err_code[None]) == 0:
                 self.n_need[None] = 0
         # every env's state must sit in the buffer that becomes current: the parity of the last
-        # block that ran (all of them, unless a guard tripped); others' (idle envs, blocks that ran
-        # a different count) move over
-        ran = done[ids]
-        final = (self.cur + int(ran[ran > 0][-1] if (ran > 0).any() else 0)) % 2
+        # block run (all blocks ran ``last`` substeps, unless a guard tripped); others' (idle envs,
+        # blocks that ran a different count) move over
+        final = (self.cur + last) % 2
         carry = ((self.cur + done) % 2) != final
         if carry.any():
             self.carry.from_numpy(carry.astype(np.int32))
