@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import BedConfig, SceneConfig, config_hash, lattice_shape
+from .config import BedConfig, GripperConfig, SceneConfig, config_hash, lattice_shape
 
 __all__ = ["PHYSICS_VERSION", "lattice_positions", "near_points", "bed_seed", "cache_dir", "BedBank"]
 
@@ -72,6 +72,12 @@ def cache_dir() -> Path:
     return Path(root) / "beds"
 
 
+# Gripper fields that act only while it moves or closes: a settling bed never feels them, so they
+# stay out of the bank's key (tuning the grip force or the speeds reuses the banked beds).
+_GRIPPER_MOTION_FIELDS = ("travel_speed_m_s", "rotation_speed_rad_s", "closing_speed_m_s", "force_limit_n",
+                          "stall_force_n", "lift_height_m", "lift_speed_m_s")
+
+
 def _bank_key(cfg: SceneConfig) -> str:
     from .layout import EpisodeLayout
 
@@ -79,7 +85,9 @@ def _bank_key(cfg: SceneConfig) -> str:
     physics = (sim.dt_s, sim.gravity_m_s2, sim.skin_fraction, sim.max_neighbors, sim.bead_rotation)
     parts = [cfg.bead, cfg.wall, replace(cfg.bed, initial="lattice"), physics, sim.seed, PHYSICS_VERSION]
     if cfg.objects.shapes or cfg.gripper.enabled:
-        parts += [cfg.objects, cfg.gripper, cfg.pairs, EpisodeLayout()]
+        default = GripperConfig()
+        gripper = replace(cfg.gripper, **{f: getattr(default, f) for f in _GRIPPER_MOTION_FIELDS})
+        parts += [cfg.objects, gripper, cfg.pairs, EpisodeLayout()]
     return config_hash(*parts)
 
 

@@ -31,7 +31,7 @@ PRESET_NOTES = {
     "paper": "PHYSICS.md defaults: beads E = 5e6 Pa, dt = 1e-4 s, travel 0.10 m/s, 1.5 rad/s; "
              "the gripper descends into the bed at every episode start",
     "fast": "beads softened to E = 2e6 Pa, dt = 2.5e-4 s, travel 0.20 m/s, 3 rad/s, closing 0.10 m/s, "
-            "lift 0.20 m/s, grip force 10 N, protective stop at 15 N; banked beds hold the gripper already inserted",
+            "lift 0.20 m/s, grip force 20 N (as paper), protective stop at 30 N; banked beds hold the gripper already inserted",
 }
 
 
@@ -140,11 +140,14 @@ def _physics(preset: str, mode: str) -> tuple[MaterialConfig, SimConfig, Gripper
         return MaterialConfig(), SimConfig(dt_s=1e-4), GripperConfig(enabled=True)
     # fast: beads 2.5x softer (E = 2e6 Pa: Rayleigh check 2.6e-4 s); softer still (5e5 Pa) and a bead
     # trapped between finger and object overlaps more than half its radius at the grip force. The
-    # grip force is 10 N (enough for the 0.37 kg can at mu = 0.8) so the clump spheres stay within
-    # their overlap guard too.
+    # grip force is the paper preset's 20 N: closing through the bed meets 6-13 N per finger, and
+    # with 10 N an off-centre A2G grasp spent the budget on the beads (A2G's average over the 7
+    # training objects: 10 N 0.07 (6 trials each), 20 N 0.29, 30 N 0.14 (4 trials each; a harder
+    # grip squeezes round objects out and tilts others). The protective stop is 30 N (paper 40 N):
+    # a softer bead overlaps more at the same force.
     beads = MaterialConfig(youngs_modulus_pa=2e6)
     grip = GripperConfig(enabled=True, travel_speed_m_s=0.2, rotation_speed_rad_s=3.0, closing_speed_m_s=0.1,
-                         lift_speed_m_s=0.2, force_limit_n=10.0, stall_force_n=15.0)
+                         lift_speed_m_s=0.2, force_limit_n=20.0, stall_force_n=30.0)
     return beads, SimConfig(dt_s=2.5e-4), grip
 
 

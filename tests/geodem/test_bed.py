@@ -330,6 +330,20 @@ def test_bank_file_name_depends_on_seed_material_and_physics():
     assert _bank_key(replace(BANK_CFG, sim=replace(BANK_CFG.sim, num_envs=7))) == base
 
 
+def test_bank_key_keeps_the_gripper_geometry_but_not_its_motion():
+    from geodem.beds import _bank_key
+    from geodem.config import GripperConfig, ObjectConfig
+
+    cfg = replace(BANK_CFG, objects=ObjectConfig(shapes=("cube",)), gripper=GripperConfig(enabled=True))
+    base = _bank_key(cfg)
+    # a settling bed feels where the fingers are, not how hard or fast they will move
+    g = cfg.gripper
+    assert _bank_key(replace(cfg, gripper=replace(g, force_limit_n=10.0, stall_force_n=15.0,
+                                                  travel_speed_m_s=0.2, lift_speed_m_s=0.2))) == base
+    assert _bank_key(replace(cfg, gripper=replace(g, finger_radius_m=0.012))) != base
+    assert _bank_key(replace(cfg, gripper=replace(g, max_opening_m=0.12))) != base
+
+
 def test_other_seed_builds_another_bank_file(banked):
     before = set(_bank_files())
     other = geodem.Scene(replace(BANK_CFG, sim=replace(BANK_CFG.sim, seed=3)), progress=False)
