@@ -98,7 +98,9 @@ def update_gripper(st: ti.template(), e):
     closing axis; the fingers close while the two loads together are below twice
     ``gripper.force_limit_n`` and neither carries the stall force, and hold otherwise — through the
     lift too, closing further whenever the grip relaxes. The closing *command* ends (``closing``
-    false) once both fingers carry the force limit or the fingers are fully closed.
+    false) once both fingers carry the force limit or the fingers are fully closed. A finger
+    carrying more than the stall force back-drives the motor: the fingers open at the closing speed
+    until it carries less (a wedged object would otherwise be crushed by kinematic fingers).
     """
     if st.gr_steps_left[e] > 0:
         # protective stop (as an arm's): a move ends where an open finger meets more than the stall
@@ -137,6 +139,10 @@ def update_gripper(st: ti.template(), e):
         # goes on closing whenever the load relaxes (beads flowing away, during the lift too)
         if f0 + f1 < 2.0 * st.force_limit and ti.max(f0, f1) < st.stall_force and not closed:
             st.gr_open[e] = ti.max(st.gr_open[e] + st.gr_open_rate[e] * st.dt, st.min_opening)
+        # overloaded (an object wedged between the fingers as it turns): the motor is back-driven and
+        # gives way, opening at the closing speed while a finger carries more than the stall force
+        if ti.max(f0, f1) > st.stall_force:
+            st.gr_open[e] = ti.min(st.gr_open[e] - st.gr_open_rate[e] * st.dt, st.max_opening)
     for fi in ti.static(range(2)):
         st.gr_bead_push[e, fi] = 0
         st.gr_bead_max[e, fi] = 0.0
