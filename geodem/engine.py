@@ -492,7 +492,12 @@ class BeadEngine:
             msg = (f"{what} of env {e} went faster than sim.max_speed_m_s = {math.sqrt(self.max_speed2):g} m/s "
                    f"(largest speed {value:.3g} m/s): unstable run, lower sim.dt_s or soften the contact")
         elif code == ERR_OVERLAP:
-            msg = (f"{what} of env {e} overlaps more than sim.max_overlap_fraction × r = {self.max_overlap:.3g} m "
+            if i < self.n_beads:
+                limit = f"sim.max_overlap_fraction × r = {self.max_overlap:.3g} m"
+            else:  # a clump sphere's guard is a fraction of its own radius
+                limit = (f"sim.max_overlap_fraction × objects.sphere_radius_m = "
+                         f"{self.max_overlap_fraction * self.clump_radius:.3g} m")
+            msg = (f"{what} of env {e} overlaps more than {limit} "
                    f"(largest overlap {value:.3g} m): beads pushed through each other or a wall")
         elif code == ERR_LIST_OVERFLOW:
             if i < self.n_beads:

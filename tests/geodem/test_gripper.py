@@ -1,5 +1,7 @@
 """The two-finger gripper on a table: pushing moves the object and the tactile force opposes the push;
-a scripted grasp lifts the cube; bad commands give clear errors."""
+a scripted grasp lifts the cube; a wedged cube back-drives the fingers; bad commands give clear errors."""
+
+import math
 
 import numpy as np
 import pytest
@@ -72,6 +74,32 @@ def test_scripted_grasp_lifts_the_cube(table):
     assert (net[:, 0] < -1.0).all()
     lift = -sum(_world(table, net[k], k)[2] for k in range(2))
     assert lift == pytest.approx(0.10 * 9.81, rel=0.1)
+
+
+def test_a_cube_turning_into_a_wedge_back_drives_the_fingers(table):
+    # a cube at 20° yaw, 2 cm off centre: closing turns it, and its corners wedge between the
+    # fingers. Fingers that held their place squeezed it at 330-470 N until the overlap guard
+    # stopped the run; the motor gives way above the stall force, and the grasp lifts the cube
+    g = table.config.gripper
+    q = (math.cos(math.radians(10.0)), 0.0, 0.0, math.sin(math.radians(10.0)))
+    table.set_gripper(None, (0.2, 0.2, 0.3))
+    table.set_object([0], "cube", (0.2, 0.2, 0.5), q)
+    centres, radius = table.clump_spheres(0)
+    table.set_object(None, "cube", (0.2, 0.2, 0.5 - (centres[:, 2].min() - radius)), q)
+    table.step(1000)
+    x0 = table.object_state()["x"][0].copy()
+    table.set_gripper(None, (x0[0], x0[1] + 0.02, 0.005), yaw=0.0)
+    table.close_gripper(None)
+    peak = 0.0
+    for _ in range(60):
+        table.step(100)
+        peak = max(peak, np.linalg.norm(table.gripper_state()["object_force"][0], axis=1).max())
+    n = table.move_gripper(None, (0.0, 0.0, 0.15))
+    for _ in range(n // 100 + 1):
+        table.step(100)
+        peak = max(peak, np.linalg.norm(table.gripper_state()["object_force"][0], axis=1).max())
+    assert g.force_limit_n < peak < 1.1 * g.stall_force_n
+    assert table.object_state()["x"][0][2] - x0[2] > 0.08
 
 
 def test_bad_gripper_commands(table):
