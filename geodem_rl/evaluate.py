@@ -117,12 +117,14 @@ def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = No
 
 def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float | None = None, physics: str = "fast",
              seed: int = 0, num_envs: int = 8, checkpoint: str | None = None, noise_levels=None, beads: int = 4000,
-             progress: bool = True, watch: Watch | None = None, on_object=None) -> dict:
+             progress: bool = True, watch: Watch | None = None, on_object=None, resume: dict | None = None) -> dict:
     """Evaluate ``method`` (a2g, a2g-push, checkpoint) per object; returns the JSON-ready dict
     ``{"method", "mode", "physics", "trials_per_object", "per_object", "average", ...}`` and, with
     ``noise_levels``, ``"noise_sweep": [{"force_noise_n", "average", "per_object"}…]`` (the table
     itself is at the first level). ``on_object(partial)`` is called after each object but the last
-    with the result so far (``"complete": false``), so that a long run leaves its figures behind."""
+    with the result so far (``"complete": false``), so that a long run leaves its figures behind.
+    ``resume``: such a partial result of the same settings; its objects are kept, not re-run (each
+    object's trials are seeded by its place in the list, so the rest come out as in one run)."""
     from tqdm.auto import tqdm
 
     from .config import TaskConfig, parse_objects
@@ -141,7 +143,13 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
         return dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
                             complete), policy=label)
 
+    kept = _resumable(resume, method, mode, physics, trials, seed, levels, noise_levels is not None)
     for k, name in enumerate(names):
+        if all(name in p for p in kept):
+            for j, p in enumerate(kept):
+                per_level[j][name] = p[name]
+            bar.update(trials * len(levels))
+            continue
         cfg = TaskConfig(mode=mode, objects=(name,), num_envs=min(num_envs, trials), seed=seed + 1000 * k,
                          physics=physics, beads=beads)
         env = RetrievalEnv(cfg, progress=progress)
@@ -161,6 +169,29 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
             on_object(result(complete=False))
     bar.close()
     return result()
+
+
+def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels, sweep: bool) -> list[dict]:
+    """Per level, the objects' rates that a partial result ``resume`` already has (ValueError naming
+    the first setting that differs from this run's)."""
+    if resume is None:
+        return [dict() for _ in levels]
+    want = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "seed": seed}
+    for key, value in want.items():
+        if resume.get(key) != value:
+            raise ValueError(f"resume: {key} = {resume.get(key)!r} in the partial result, but this run has {value!r}")
+    if sweep:
+        have = [float(p["force_noise_n"]) for p in resume.get("noise_sweep", [])]
+        if have != [float(lv) for lv in levels]:
+            raise ValueError(f"resume: noise levels {have} in the partial result, but this run has {list(levels)}")
+        return [dict(p["per_object"]) for p in resume["noise_sweep"]]
+    from .config import TaskConfig
+
+    noise = levels[0] if levels[0] is not None else TaskConfig().force_noise_n
+    if "noise_sweep" in resume or resume.get("force_noise_n") != noise:
+        raise ValueError(f"resume: the partial result was measured at other force noise (this run: {noise:g} N, "
+                         f"no sweep)")
+    return [dict(resume["per_object"])]
 
 
 def _result(method, mode, physics, trials, seed, levels, per_level, sweep: bool, t0: float, complete: bool = True) -> dict:
@@ -235,15 +266,23 @@ def main(argv=None) -> int:
     ap.add_argument("--live", action="store_true", help="stream env 0 to meshcat (prints the URL) while evaluating")
     ap.add_argument("--json", dest="json_path", help="write the result as JSON here")
     ap.add_argument("--markdown", help="write the table as Markdown here")
+    ap.add_argument("--resume", action="store_true", help="continue the partial result in --json (same settings and "
+                                                          "build): its objects are kept, the rest are run")
     args = ap.parse_args(argv)
     try:
+        resume = None
+        if args.resume:
+            if not args.json_path or not Path(args.json_path).exists():
+                raise ValueError("--resume needs --json PATH of an earlier, partial run")
+            resume = json.loads(Path(args.json_path).read_text())
         import geodem
 
         geodem.init()
         res = evaluate(args.method, args.mode, args.objects, args.trials, args.force_noise, args.physics, args.seed,
                        args.num_envs, args.checkpoint, NOISE_SWEEP_N if args.noise_sweep else None, args.beads,
                        watch=Watch(args.replay, args.live) if (args.replay or args.live) else None,
-                       on_object=(lambda part: _write_json(args.json_path, part)) if args.json_path else None)
+                       on_object=(lambda part: _write_json(args.json_path, part)) if args.json_path else None,
+                       resume=resume)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -244,6 +244,24 @@ def test_evaluate_cli_writes_json_and_markdown(tmp_path):
     assert main(["--method", "checkpoint", "--objects", "cube"]) != 0  # no --checkpoint: a clear error
 
 
+def test_evaluate_resumes_a_partial_result(tmp_path):
+    from geodem_rl.evaluate import main
+
+    out = tmp_path / "r.json"
+    args = ["--method", "a2g", "--mode", "tabletop", "--objects", "cube,ball", "--trials", "1", "--num-envs", "1",
+            "--json", str(out)]
+    # a run killed after its first object: 0.5 is no rate 1 trial can give, so it shows it was kept
+    partial = {"method": "a2g", "mode": "tabletop", "physics": "fast", "trials_per_object": 1, "seed": 0,
+               "force_noise_n": 0.2, "per_object": {"cube": 0.5}, "average": 0.5, "complete": False}
+    out.write_text(json.dumps(partial))
+    assert main(args + ["--resume"]) == 0
+    res = json.loads(out.read_text())
+    assert res["per_object"]["cube"] == 0.5 and res["per_object"]["ball"] in (0.0, 1.0) and "complete" not in res
+    out.write_text(json.dumps(dict(partial, trials_per_object=3)))
+    assert main(args + ["--resume"]) == 2  # other settings: refused, naming the field
+    assert main(args[:-2] + ["--resume"]) == 2  # nothing to resume from
+
+
 def test_table_layouts_of_long_objects_start_clear_of_fingers_and_walls():
     env = RetrievalEnv(TaskConfig(mode="tabletop", objects=("l_shape",), num_envs=1, seed=0), progress=False)
     for _ in range(10):
