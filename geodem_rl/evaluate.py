@@ -185,23 +185,26 @@ def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels,
         if have != [float(lv) for lv in levels]:
             raise ValueError(f"resume: noise levels {have} in the partial result, but this run has {list(levels)}")
         return [dict(p["per_object"]) for p in resume["noise_sweep"]]
-    from .config import TaskConfig
-
-    noise = levels[0] if levels[0] is not None else TaskConfig().force_noise_n
+    noise = _table_noise(levels)
     if "noise_sweep" in resume or resume.get("force_noise_n") != noise:
         raise ValueError(f"resume: the partial result was measured at other force noise (this run: {noise:g} N, "
                          f"no sweep)")
     return [dict(resume["per_object"])]
 
 
-def _result(method, mode, physics, trials, seed, levels, per_level, sweep: bool, t0: float, complete: bool = True) -> dict:
-    """The JSON-ready result over the objects evaluated so far (``"complete": false`` while partial)."""
+def _table_noise(levels) -> float:
+    """The force noise of the table's level (the first; None: the task's default), N."""
     from .config import TaskConfig
 
+    return levels[0] if levels[0] is not None else TaskConfig().force_noise_n
+
+
+def _result(method, mode, physics, trials, seed, levels, per_level, sweep: bool, t0: float, complete: bool = True) -> dict:
+    """The JSON-ready result over the objects evaluated so far (``"complete": false`` while partial)."""
     first = per_level[0]
     out = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "per_object": first,
-           "average": float(np.mean(list(first.values()))), "force_noise_n": levels[0] if levels[0] is not None
-           else TaskConfig().force_noise_n, "seed": seed, "wall_time_s": round(time.time() - t0, 1)}
+           "average": float(np.mean(list(first.values()))), "force_noise_n": _table_noise(levels), "seed": seed,
+           "wall_time_s": round(time.time() - t0, 1)}
     if sweep:
         out["noise_sweep"] = [{"force_noise_n": float(lv), "average": float(np.mean(list(p.values()))), "per_object": p}
                               for lv, p in zip(levels, per_level)]

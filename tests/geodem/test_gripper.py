@@ -19,12 +19,12 @@ def table():
     return geodem.Scene(cfg)
 
 
-def _place_cube(scene):
+def _place_cube(scene, orientation=(1.0, 0.0, 0.0, 0.0)):
     scene.set_gripper(None, (0.2, 0.2, 0.3))  # out of the way
-    scene.set_object([0], "cube", (0.2, 0.2, 0.5))
+    scene.set_object([0], "cube", (0.2, 0.2, 0.5), orientation)
     centres, radius = scene.clump_spheres(0)
     z = 0.5 - (centres[:, 2].min() - radius)
-    scene.set_object(None, "cube", (0.2, 0.2, z))
+    scene.set_object(None, "cube", (0.2, 0.2, z), orientation)
     scene.step(1000)
     return scene.object_state()["x"][0].copy()
 
@@ -81,23 +81,19 @@ def test_a_cube_turning_into_a_wedge_back_drives_the_fingers(table):
     # fingers. Fingers that held their place squeezed it at 330-470 N until the overlap guard
     # stopped the run; the motor gives way above the stall force, and the grasp lifts the cube
     g = table.config.gripper
-    q = (math.cos(math.radians(10.0)), 0.0, 0.0, math.sin(math.radians(10.0)))
-    table.set_gripper(None, (0.2, 0.2, 0.3))
-    table.set_object([0], "cube", (0.2, 0.2, 0.5), q)
-    centres, radius = table.clump_spheres(0)
-    table.set_object(None, "cube", (0.2, 0.2, 0.5 - (centres[:, 2].min() - radius)), q)
-    table.step(1000)
-    x0 = table.object_state()["x"][0].copy()
+    x0 = _place_cube(table, (math.cos(math.radians(10.0)), 0.0, 0.0, math.sin(math.radians(10.0))))
     table.set_gripper(None, (x0[0], x0[1] + 0.02, 0.005), yaw=0.0)
+
+    def peak_force(substeps):  # the larger finger's object force, sampled every 100 substeps
+        peak = 0.0
+        for _ in range(-(-substeps // 100)):
+            table.step(100)
+            peak = max(peak, np.linalg.norm(table.gripper_state()["object_force"][0], axis=1).max())
+        return peak
+
     table.close_gripper(None)
-    peak = 0.0
-    for _ in range(60):
-        table.step(100)
-        peak = max(peak, np.linalg.norm(table.gripper_state()["object_force"][0], axis=1).max())
-    n = table.move_gripper(None, (0.0, 0.0, 0.15))
-    for _ in range(n // 100 + 1):
-        table.step(100)
-        peak = max(peak, np.linalg.norm(table.gripper_state()["object_force"][0], axis=1).max())
+    peak = peak_force(6000)
+    peak = max(peak, peak_force(table.move_gripper(None, (0.0, 0.0, 0.15)) + 1))
     assert g.force_limit_n < peak < 1.1 * g.stall_force_n
     assert table.object_state()["x"][0][2] - x0[2] > 0.08
 
