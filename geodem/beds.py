@@ -21,7 +21,7 @@ from .config import BedConfig, GripperConfig, SceneConfig, config_hash, lattice_
 __all__ = ["PHYSICS_VERSION", "lattice_positions", "near_points", "bed_seed", "cache_dir", "BedBank"]
 
 # Bump whenever the contact law, the integrator or the bed construction changes.
-PHYSICS_VERSION = 3
+PHYSICS_VERSION = 4
 
 
 def lattice_positions(bed: BedConfig, rng: np.random.Generator, exclude=None) -> np.ndarray:
@@ -97,7 +97,7 @@ class BedBank:
     ``beds`` maps array names to arrays with a leading bed index: x, v, w (bank, N, 3) and the
     contact history (``nbr_count``, ``nbr``, ``shear``, ``wall_shear``, ``x_ref``); with objects also
     ``object_index`` (into ``objects.shapes``) and ``obj_x``, ``obj_q``, ``obj_v``, ``obj_w`` with the
-    clump contact history (``cl_*``); with a gripper its ``gr_pos``, ``gr_yaw``, ``gr_open``. Bed b
+    beads' clump-sphere lists (``bc_count``, ``bc_nbr``, ``bc_shear``) and the clump contact history (``cl_*``); with a gripper its ``gr_pos``, ``gr_yaw``, ``gr_open``. Bed b
     holds object ``shapes[b % len(shapes)]`` ahead of the left (even ``b // len(shapes)``) or the right
     (odd) finger.
     """

@@ -122,7 +122,7 @@ class ObjectConfig:
     spacing_m: float = 0.005
     material: MaterialConfig = field(default_factory=MaterialConfig)  # E and ν of the object's surface
     max_neighbors: int = 16  # bead list slots per clump sphere
-    bead_slots: int = 48  # extra list slots per bead for nearby clump spheres
+    bead_slots: int = 48  # list slots per bead for nearby clump spheres (a list of their own)
 
 
 @dataclass(frozen=True)

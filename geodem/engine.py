@@ -23,15 +23,15 @@ from .config import MaterialConfig, SceneConfig
 from .contact import pair_law
 from .errors import SimulationError
 from .kernels.dynamics import ERR_OVERLAP, ERR_SPEED, advance_bead, advance_clump
-from .kernels.grid import ERR_LIST_OVERFLOW, build_grid_env, build_list_bead, build_list_clump
+from .kernels.grid import CELL_REACH, ERR_LIST_OVERFLOW, ERR_SLOT_OVERFLOW, build_grid_env, build_list_bead, build_list_clump
 from .kernels.gripper import read_tactile, update_gripper
 from .kernels.guards import report_guard
 from .kernels.rigid import integrate_object, quat_rotate, quat_rotate_inv, update_clump_sphere
 
 __all__ = ["BeadEngine"]
 
-ERR_BARRIER = 4
-_N_CODES = 5
+ERR_BARRIER = 5
+_N_CODES = 6
 _SPIN_LIMIT = 2_000_000_000  # ≈ 30 s of spinning: a worker that never arrives is an error, not a hang
 # The fused CPU driver runs many envs in blocks of at most this many beads and clump spheres (at
 # least one env), one block after another for the whole call, so that a block's working set stays in
@@ -73,7 +73,8 @@ class BeadEngine:
         self.n_beads = bed.count  # beads per env (0 for a table without beads)
         N = max(1, bed.count)  # allocation size: Taichi fields cannot be empty
         self.sim_max_nbr = sim.max_neighbors
-        self.max_nbr = K = sim.max_neighbors + (cfg.objects.bead_slots if max_clump > 0 else 0)
+        self.max_nbr = K = sim.max_neighbors  # bead–bead slots per bead
+        self.max_bc = cfg.objects.bead_slots  # clump-sphere slots per bead (with an object)
         r = bed.bead_radius_m
         self.radius = r
         self.mass = mat.density_kg_m3 * 4.0 / 3.0 * math.pi * r**3
@@ -129,10 +130,12 @@ class BeadEngine:
                                coefficients=_coefficients(pr.object_finger))
         self.planes = _planes(cfg)
         n_planes = max(1, len(self.planes))
-        # Grid over the box footprint and its height; cells are at least one list cut-off wide.
-        self.ncell_x = max(1, int(bed.container_x_m // cut))
-        self.ncell_y = max(1, int(bed.container_y_m // cut))
-        self.ncell_z = max(1, int(bed.container_height_m // cut))
+        # Grid over the box footprint and its height; cells are at least 1 / CELL_REACH of the list
+        # cut-off wide, and a list scans CELL_REACH cells each way.
+        cell = cut / CELL_REACH
+        self.ncell_x = max(1, int(bed.container_x_m // cell))
+        self.ncell_y = max(1, int(bed.container_y_m // cell))
+        self.ncell_z = max(1, int(bed.container_height_m // cell))
         self.inv_cell = ti.Vector([self.ncell_x / bed.container_x_m, self.ncell_y / bed.container_y_m,
                                    self.ncell_z / bed.container_height_m])
         self.n_cells = self.ncell_x * self.ncell_y * self.ncell_z
@@ -157,7 +160,7 @@ class BeadEngine:
         self.cell_fill = ti.field(ti.i32, shape=(E, self.n_cells))
         self.cell_items = ti.field(ti.i32, shape=(E, n_items))
         if self.has_object:
-            self._alloc_object(E, S, Kc, n_planes)
+            self._alloc_object(E, N, S, Kc, n_planes)
         if self.has_gripper:
             self._alloc_gripper(E, N, S)
         # Rebuild flags, guards and the barrier
@@ -184,8 +187,15 @@ class BeadEngine:
         self.n_need[None] = E
         self._clear_guards()
 
-    def _alloc_object(self, E: int, S: int, Kc: int, n_planes: int) -> None:
+    def _alloc_object(self, E: int, N: int, S: int, Kc: int, n_planes: int) -> None:
         vec = ti.types.vector(3, ti.f32)
+        # Each bead's list of nearby clump spheres and their contact history, [env, bead, slot]
+        Kb = self.max_bc
+        self.bc_count = ti.field(ti.i32, shape=(E, N))
+        self.bc_nbr = ti.field(ti.i32, shape=(E, N, Kb))  # clump sphere index s (not N + s)
+        self.bc_shear = ti.field(vec, shape=(E, N, Kb))
+        self.bc_old_nbr = ti.field(ti.i32, shape=(E, N, Kb))
+        self.bc_old_shear = ti.field(vec, shape=(E, N, Kb))
         # Rigid state, [buffer, env]; L is the angular momentum (world), w = R I⁻¹ Rᵀ L
         self.obj_x = ti.field(vec, shape=(2, E))  # centre of mass, m
         self.obj_q = ti.field(ti.types.vector(4, ti.f32), shape=(2, E))  # orientation (w, x, y, z)
@@ -476,7 +486,7 @@ class BeadEngine:
     def check(self) -> None:
         """Raise SimulationError for the most severe guard that tripped (and clear the guards).
 
-        Severity order: barrier > list overflow > overlap > speed. The message names the lowest env
+        Severity order: barrier > clump-slot overflow > list overflow > overlap > speed. The message names the lowest env
         and bead that tripped it and the largest offending value, so it is the same on every run.
         """
         code = int(self.err_code[None])
@@ -501,14 +511,14 @@ class BeadEngine:
                    f"(largest overlap {value:.3g} m): beads pushed through each other or a wall")
         elif code == ERR_LIST_OVERFLOW:
             if i < self.n_beads:
-                extra = self.max_nbr - self.sim_max_nbr
-                slots = f"sim.max_neighbors = {self.sim_max_nbr}" + (f" + objects.bead_slots = {extra}" if extra else "")
-                msg = (f"{what} of env {e} has more neighbours within the list cut-off than {slots} "
-                       f"(up to {count}); raise sim.max_neighbors to at least {count - extra}"
-                       + (" (or objects.bead_slots, for the clump spheres near a bead)" if extra else ""))
+                msg = (f"{what} of env {e} has more beads within the list cut-off than sim.max_neighbors = "
+                       f"{self.sim_max_nbr} (up to {count}); raise sim.max_neighbors to at least {count}")
             else:
                 msg = (f"{what} of env {e} has more beads within the list cut-off than objects.max_neighbors = "
                        f"{self.max_nbr_clump} (up to {count}); raise objects.max_neighbors to at least {count}")
+        elif code == ERR_SLOT_OVERFLOW:
+            msg = (f"{what} of env {e} has more clump spheres within the list cut-off than objects.bead_slots = "
+                   f"{self.max_bc} (up to {count}); raise objects.bead_slots to at least {count}")
         else:
             msg = "the CPU workers lost each other at a barrier (more workers than free cores?)"
         raise SimulationError(msg, env=None if code == ERR_BARRIER else e)
@@ -528,6 +538,8 @@ class BeadEngine:
                 self.v[par, e, i][c] = v[i, c]
                 self.w[par, e, i][c] = w[i, c]
             self.nbr_count[e, i] = 0
+            if ti.static(self.has_object):
+                self.bc_count[e, i] = 0
             for p in range(self.wall_shear.shape[2]):
                 self.wall_shear[e, i, p] = ti.Vector([0.0, 0.0, 0.0])
             if ti.static(self.has_gripper):
@@ -549,6 +561,16 @@ class BeadEngine:
             for c in ti.static(range(3)):
                 self.x_ref[e, i][c] = x_ref[i, c]
 
+    @ti.kernel
+    def _write_bead_clump_history(self, e: ti.i32, count: ti.types.ndarray(), nbr: ti.types.ndarray(),
+                                  shear: ti.types.ndarray()):
+        for i in range(count.shape[0]):
+            self.bc_count[e, i] = count[i]
+            for k in range(self.max_bc):
+                self.bc_nbr[e, i, k] = nbr[i, k]
+                for c in ti.static(range(3)):
+                    self.bc_shear[e, i, k][c] = shear[i, k, c]
+
     def set_env(self, e: int, x: np.ndarray, v: np.ndarray, w: np.ndarray, history: dict | None = None) -> None:
         """Overwrite env e's beads (arrays (N, 3), SI). Without ``history`` contacts start fresh."""
         f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
@@ -561,6 +583,13 @@ class BeadEngine:
             self._write_history(e, np.ascontiguousarray(history["nbr_count"], dtype=np.int32),
                                 np.ascontiguousarray(history["nbr"], dtype=np.int32), f32(history["shear"]),
                                 f32(history["wall_shear"]), f32(history["x_ref"]))
+            if self.has_object and "bc_count" not in history:  # a bed saved without an object
+                self._mark_rebuild(e)
+                return
+            if self.has_object:
+                self._write_bead_clump_history(e, np.ascontiguousarray(history["bc_count"], dtype=np.int32),
+                                               np.ascontiguousarray(history["bc_nbr"], dtype=np.int32),
+                                               f32(history["bc_shear"]))
             if int(self.need_rebuild[e]) == 1:  # the restored lists are valid as they are
                 self.need_rebuild[e] = 0
                 self.n_need[None] = int(self.n_need[None]) - 1
@@ -578,6 +607,7 @@ class BeadEngine:
             "shear": self.shear.to_numpy()[:, :n],
             "wall_shear": self.wall_shear.to_numpy()[:, :n],
             "x_ref": self.x_ref.to_numpy()[:, :n],
+            **({k: getattr(self, k).to_numpy()[:, :n] for k in ("bc_count", "bc_nbr", "bc_shear")} if self.has_object else {}),
         }
 
     # ----------------------------------------------------------------------------------------------

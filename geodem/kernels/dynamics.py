@@ -38,43 +38,39 @@ def advance_bead(st: ti.template(), e, i, par, record):
     max_delta = 0.0
     for k in range(st.nbr_count[e, i]):
         j = st.nbr[e, i, k]
-        is_bead = True
-        if ti.static(st.has_object):
-            is_bead = j < st.n_beads
-        if is_bead:
-            d = st.x[par, e, j] - xi
+        d = st.x[par, e, j] - xi
+        d2 = d.dot(d)
+        if d2 < st.contact2:
+            dist = ti.sqrt(d2)
+            n = d / dist
+            delta = 2.0 * r - dist
+            wj = st.w[par, e, j]
+            v_rel = vi - st.v[par, e, j] + r * (wi + wj).cross(n)
+            f, t, s = hertz_mindlin(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, st.dt, st.law_bb)
+            st.shear[e, i, k] = s
+            force += f
+            torque += t
+            max_delta = ti.max(max_delta, delta)
+        else:
+            clear_history(st.shear, e, i, k)
+    if ti.static(st.has_object):
+        for k in range(st.bc_count[e, i]):
+            pc, vp, _ = clump_world(st, e, st.bc_nbr[e, i, k], par)
+            d = pc - xi
             d2 = d.dot(d)
-            if d2 < st.contact2:
+            if d2 < st.contact2_bc:
                 dist = ti.sqrt(d2)
                 n = d / dist
-                delta = 2.0 * r - dist
-                wj = st.w[par, e, j]
-                v_rel = vi - st.v[par, e, j] + r * (wi + wj).cross(n)
-                f, t, s = hertz_mindlin(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, st.dt, st.law_bb)
-                st.shear[e, i, k] = s
+                delta = r + st.clump_radius - dist
+                wo = st.obj_w[par, e]
+                v_rel = vi - vp + (st.clump_radius * wo + r * wi).cross(n)
+                f, t, s = hertz_mindlin(n, delta, v_rel, wi - wo, st.bc_shear[e, i, k], r, st.dt, st.law_bo)
+                st.bc_shear[e, i, k] = s
                 force += f
                 torque += t
                 max_delta = ti.max(max_delta, delta)
             else:
-                clear_history(st.shear, e, i, k)
-        else:
-            if ti.static(st.has_object):
-                p, vp, _ = clump_world(st, e, j - st.n_beads, par)
-                d = p - xi
-                d2 = d.dot(d)
-                if d2 < st.contact2_bc:
-                    dist = ti.sqrt(d2)
-                    n = d / dist
-                    delta = r + st.clump_radius - dist
-                    wo = st.obj_w[par, e]
-                    v_rel = vi - vp + (st.clump_radius * wo + r * wi).cross(n)
-                    f, t, s = hertz_mindlin(n, delta, v_rel, wi - wo, st.shear[e, i, k], r, st.dt, st.law_bo)
-                    st.shear[e, i, k] = s
-                    force += f
-                    torque += t
-                    max_delta = ti.max(max_delta, delta)
-                else:
-                    clear_history(st.shear, e, i, k)
+                clear_history(st.bc_shear, e, i, k)
     for p in ti.static(range(len(st.planes))):
         normal = ti.Vector(st.planes[p][0])  # inward unit normal
         gap = xi.dot(normal) - st.planes[p][1]

@@ -2,10 +2,12 @@
 
 Items of env e are its beads (0 … N−1) and the spheres of its object's clump (N … N+S−1). The grid
 of an env is rebuilt by one thread in item order, so the items of a cell are always in ascending
-order and every list comes out in the same order whatever the thread count. A bead's list keeps
-every bead within 2r + skin and every clump sphere within r + r_c + skin; a clump sphere's list keeps
-the beads within r + r_c + skin. Lists are rebuilt when some item of the env has moved more than
-skin / 2 since the last build; tangential history follows its partner through a rebuild.
+order and every list comes out in the same order whatever the thread count. A bead has two lists:
+``nbr`` keeps every bead within 2r + skin, ``bc_nbr`` every clump sphere within r + r_c + skin (kept
+apart so that the bead–bead list, read by every bead every substep, stays ``sim.max_neighbors``
+wide; most beads have no clump sphere near). A clump sphere's list keeps the beads within
+r + r_c + skin. Lists are rebuilt when some item of the env has moved more than skin / 2 since the
+last build; tangential history follows its partner through a rebuild.
 """
 
 import taichi as ti
@@ -13,9 +15,13 @@ import taichi as ti
 from .guards import report_guard
 from .rigid import clump_world
 
-__all__ = ["cell_coords", "build_grid_env", "build_list_bead", "build_list_clump", "ERR_LIST_OVERFLOW"]
+__all__ = ["CELL_REACH", "cell_coords", "build_grid_env", "build_list_bead", "build_list_clump", "ERR_LIST_OVERFLOW", "ERR_SLOT_OVERFLOW"]
 
-ERR_LIST_OVERFLOW = 3
+# Cells are 1 / CELL_REACH of the list cut-off wide and a list scans CELL_REACH cells each way:
+# half-size cells (2) scan (5/2)³ ≈ 15.6 cut-off cubes instead of 3³ = 27, ~40 % fewer candidates.
+CELL_REACH = 2
+ERR_LIST_OVERFLOW = 3  # a bead list (bead–bead, or a clump sphere's beads) is full
+ERR_SLOT_OVERFLOW = 4  # a bead's clump-sphere list (objects.bead_slots) is full
 
 
 @ti.func
@@ -70,36 +76,45 @@ def build_grid_env(st: ti.template(), e, par):
 
 
 @ti.func
-def _gather(st: ti.template(), e, self_j, pos, par, nbr: ti.template(), row, cap: ti.template(), beads_only: ti.template()):
-    """Write into nbr[e, row, :] the items near pos (ascending cell, then item order); return the count."""
+def _gather(st: ti.template(), e, self_j, pos, par, row, for_clump: ti.template()):
+    """The items near pos (ascending cell, then item order), written into row ``row`` of the lists.
+
+    For a bead (``for_clump`` False): beads into ``nbr``, clump spheres into ``bc_nbr``; for a clump
+    sphere: beads into ``cl_nbr``. Returns the two counts (beads, clump spheres), which may exceed
+    the list widths (the caller reports an overflow)."""
     cx, cy, cz = cell_coords(st, pos)
-    x_lo = ti.max(cx - 1, 0)
-    x_hi = ti.min(cx + 1, st.ncell_x - 1)
+    x_lo = ti.max(cx - CELL_REACH, 0)
+    x_hi = ti.min(cx + CELL_REACH, st.ncell_x - 1)
     cnt = 0
-    for dz in ti.static(range(-1, 2)):
-        for dy in ti.static(range(-1, 2)):
+    cnt_c = 0
+    cut2 = st.list_cut2_bc if ti.static(for_clump) else st.list_cut2
+    for dz in ti.static(range(-CELL_REACH, CELL_REACH + 1)):
+        for dy in ti.static(range(-CELL_REACH, CELL_REACH + 1)):
             zz = cz + dz
             yy = cy + dy
             if 0 <= zz < st.ncell_z and 0 <= yy < st.ncell_y:
                 base = (zz * st.ncell_y + yy) * st.ncell_x
                 for s in range(st.cell_start[e, base + x_lo], st.cell_start[e, base + x_hi + 1]):
                     j = st.cell_items[e, s]
-                    if j != self_j:
-                        cut2 = st.list_cut2
-                        keep = True
-                        if ti.static(st.has_object):
-                            if j >= st.n_beads:
-                                keep = not beads_only
-                                cut2 = st.list_cut2_bc
-                            elif beads_only:
-                                cut2 = st.list_cut2_bc
-                        if keep:
-                            d = _item_pos(st, e, j, par) - pos
+                    if j < st.n_beads:
+                        if j != self_j:
+                            d = st.x[par, e, j] - pos
                             if d.dot(d) < cut2:
-                                if cnt < cap:
-                                    nbr[e, row, cnt] = j
+                                if ti.static(for_clump):
+                                    if cnt < st.max_nbr_clump:
+                                        st.cl_nbr[e, row, cnt] = j
+                                else:
+                                    if cnt < st.max_nbr:
+                                        st.nbr[e, row, cnt] = j
                                 cnt += 1
-    return cnt
+                    else:
+                        if ti.static(st.has_object and not for_clump):
+                            d = st.cl_pos[e, j - st.n_beads] - pos
+                            if d.dot(d) < st.list_cut2_bc:
+                                if cnt_c < st.max_bc:
+                                    st.bc_nbr[e, row, cnt_c] = j - st.n_beads
+                                cnt_c += 1
+    return cnt, cnt_c
 
 
 @ti.func
@@ -123,17 +138,28 @@ def _carry_history(nbr: ti.template(), count: ti.template(), shear: ti.template(
 
 @ti.func
 def build_list_bead(st: ti.template(), e, i, par):
-    """Rebuild bead i's Verlet list from the grid, carrying tangential history over to kept partners."""
+    """Rebuild bead i's lists from the grid, carrying tangential history over to kept partners."""
     n_old = st.nbr_count[e, i]
     for k in range(n_old):
         st.old_nbr[e, i, k] = st.nbr[e, i, k]
         st.old_shear[e, i, k] = st.shear[e, i, k]
+    n_old_c = 0
+    if ti.static(st.has_object):
+        n_old_c = st.bc_count[e, i]
+        for k in range(n_old_c):
+            st.bc_old_nbr[e, i, k] = st.bc_nbr[e, i, k]
+            st.bc_old_shear[e, i, k] = st.bc_shear[e, i, k]
     xi = st.x[par, e, i]
-    cnt = _gather(st, e, i, xi, par, st.nbr, i, st.max_nbr, False)
+    cnt, cnt_c = _gather(st, e, i, xi, par, i, False)
     if cnt > st.max_nbr:
         report_guard(st, ERR_LIST_OVERFLOW, e, i, ti.cast(cnt, ti.f32))
         cnt = st.max_nbr
     _carry_history(st.nbr, st.nbr_count, st.shear, st.old_nbr, st.old_shear, e, i, cnt, n_old)
+    if ti.static(st.has_object):
+        if cnt_c > st.max_bc:
+            report_guard(st, ERR_SLOT_OVERFLOW, e, i, ti.cast(cnt_c, ti.f32))
+            cnt_c = st.max_bc
+        _carry_history(st.bc_nbr, st.bc_count, st.bc_shear, st.bc_old_nbr, st.bc_old_shear, e, i, cnt_c, n_old_c)
     st.x_ref[e, i] = xi
 
 
@@ -146,7 +172,7 @@ def build_list_clump(st: ti.template(), e, s, par):
             st.cl_old_nbr[e, s, k] = st.cl_nbr[e, s, k]
             st.cl_old_shear[e, s, k] = st.cl_shear[e, s, k]
         p, _, _ = clump_world(st, e, s, par)
-        cnt = _gather(st, e, st.n_beads + s, p, par, st.cl_nbr, s, st.max_nbr_clump, True)
+        cnt, _ = _gather(st, e, st.n_beads + s, p, par, s, True)
         if cnt > st.max_nbr_clump:
             report_guard(st, ERR_LIST_OVERFLOW, e, st.n_beads + s, ti.cast(cnt, ti.f32))
             cnt = st.max_nbr_clump

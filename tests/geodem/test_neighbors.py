@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import geodem
+from geodem.config import ObjectConfig
 
 COUNT = 300
 R = 0.007
@@ -96,3 +97,33 @@ def test_list_positions_are_within_half_skin_of_current(snapshots):
             moved = np.linalg.norm(x.astype(np.float64) - x_ref, axis=1)
             one_step = np.linalg.norm(v.astype(np.float64), axis=1) * scene.dt
             assert (moved <= half_skin + one_step + 1e-7).all()
+
+
+def test_bead_and_clump_sphere_lists_equal_brute_force():
+    """A cube dropped into a 300-bead bed: each bead's own list of nearby clump spheres and each
+    clump sphere's list of beads hold exactly the pairs within r + r_c + skin (list positions), the
+    one the transpose of the other, and the bead–bead lists hold no clump sphere."""
+    cfg = geodem.SceneConfig(bed=geodem.BedConfig(count=COUNT, container_x_m=0.1, container_y_m=0.1),
+                             objects=ObjectConfig(shapes=("cube",)), sim=geodem.SimConfig(num_envs=1, seed=3))
+    scene = geodem.Scene(cfg, progress=False)
+    scene.set_object([0], "cube", (0.05, 0.05, 0.2), (0.9239, 0.3827, 0.0, 0.0))  # tilted 45° about x
+    eng = scene._engine
+    rc = cfg.objects.sphere_radius_m
+    cut = R + rc + (scene.list_cutoff_m - 2 * R)
+    seen, builds, prev = 0, 0, None
+    for _ in range(10):
+        scene.step(300)
+        bead, clump = eng.history(), eng.object_history()
+        x_ref, cl_ref = bead["x_ref"][0], clump["cl_x_ref"][0][: len(scene.clump_spheres(0)[0])]
+        d = np.linalg.norm(x_ref[:, None, :].astype(np.float64) - cl_ref[None, :, :], axis=-1)
+        inside = {(int(i), int(s)) for i, s in zip(*np.nonzero(d < cut))}
+        ambiguous = {(int(i), int(s)) for i, s in zip(*np.nonzero(np.abs(d - cut) < F32_MARGIN))}
+        from_beads = {(i, int(bead["bc_nbr"][0, i, k])) for i in range(COUNT) for k in range(bead["bc_count"][0, i])}
+        from_clump = {(int(clump["cl_nbr"][0, s, k]), s) for s in range(len(cl_ref)) for k in range(clump["cl_nbr_count"][0, s])}
+        assert not (inside ^ from_beads) - ambiguous
+        assert from_beads == from_clump
+        assert all(j < COUNT for i, j in scene.neighbor_pairs(0))
+        seen += len(inside)
+        builds += prev is None or not np.array_equal(prev, x_ref)
+        prev = x_ref
+    assert seen > 200 and builds >= 3  # the cube sank into the bed and the lists were rebuilt
