@@ -280,3 +280,19 @@ def test_numpy_scalars_are_accepted():
     cfg = SceneConfig(bed=BedConfig(count=np.int64(300), bead_radius_m=np.float32(0.007)),
                       sim=SimConfig(num_envs=np.int32(2), dt_s=np.float64(1e-4)))
     validate(cfg)
+
+
+def test_clump_slot_overflow_names_objects_bead_slots():
+    """A bead resting on a cube lies within the list cut-off of several clump spheres: with one slot
+    the guard stops the run and names objects.bead_slots (not the bead–bead list)."""
+    from geodem.config import ObjectConfig
+
+    cfg = replace(BASE, bed=replace(BASE.bed, count=1), objects=ObjectConfig(shapes=("cube",), bead_slots=1))
+    scene = geodem.Scene(cfg, progress=False)
+    scene.set_object(None, "cube", (0.05, 0.05, 0.03))
+    centres, rc = scene.clump_spheres(0)
+    top = centres[:, 2].max() + rc
+    scene.set_beads(None, [[0.05, 0.05, top + 0.007]])  # touching the top face
+    with pytest.raises(SimulationError, match=r"bead 0 of env 0 has more clump spheres .* objects\.bead_slots = 1 "
+                                              r"\(up to \d+\); raise objects\.bead_slots to at least \d+"):
+        scene.step(1)
