@@ -49,6 +49,9 @@ PPO_DEFAULTS = {
     "gamma": 0.99,
     "lam": 0.95,
     "value_loss_coef": 1.0,
+    # rsl-rl clips each value update to ±clip_param (0.2) around the rollout's value by default; with
+    # the paper's reward (800 on success) that freezes the critic far from its returns
+    "use_clipped_value_loss": False,
     "entropy_coef": 0.01,
     "max_grad_norm": 1.0,
     "schedule": "adaptive",  # the learning rate follows the policy's KL
