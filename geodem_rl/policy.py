@@ -8,6 +8,8 @@
   (rsl-rl resolves activations by name only and has no arctan). State-dict keys are unchanged.
 - "5-layer MLP" (the paper) is read as five linear layers: four hidden layers of 256 units and the
   output layer, ``hidden_dims = (256, 256, 256, 256)``, for the actor and for the critic.
+- :func:`mirror_augment` — rsl-rl's symmetry function (data augmentation): the task's mirror image
+  about the gripper's start line (world y → −y), which swaps the fingers, flips dy and dθ.
 - :func:`load_policy` — a deterministic (arg-max) policy from a ``model_<iter>.pt`` written by
   :mod:`geodem_rl.train`, callable on observations (E, 160) → actions (E, 4).
 """
@@ -24,7 +26,7 @@ HIDDEN_DIMS = (256, 256, 256, 256)  # + the output layer = 5 linear layers
 GRASP_PROB = 0.1  # initial probability of G = 1 per step (an untrained policy pushes ~10 steps first)
 
 __all__ = ["NVEC", "HIDDEN_DIMS", "MultiCategorical", "ArctanMLPModel", "Arctan", "actor_cfg", "critic_cfg",
-           "load_policy"]
+           "mirror_observations", "mirror_actions", "mirror_augment", "load_policy"]
 
 
 class Arctan(nn.Module):
@@ -157,6 +159,42 @@ def actor_cfg(obs_normalization: bool = True) -> dict:
 def critic_cfg(obs_normalization: bool = True) -> dict:
     return {"class_name": "geodem_rl.policy:ArctanMLPModel", "hidden_dims": list(HIDDEN_DIMS),
             "obs_normalization": obs_normalization}
+
+
+# The mirror image about the vertical plane through the gripper's start line (world y → −y):
+# the left finger becomes the right one, and a vector with finger-frame components (a, b, c) on one
+# finger has (a, −b, c) on the other (each frame's x points at the other finger and z along the
+# finger; y = z × x flips under a reflection). Episode start, placement (left/right alternating,
+# ±2 cm, random yaw) and the walls are mirror-symmetric; the object is only if its shape is.
+_ENTRY_MIRROR = (list(range(6, 12)) + list(range(0, 6)) + [12, 13, 14, 15],  # source index of each entry slot
+                 [1.0, -1.0, 1.0] * 4 + [1.0, -1.0, -1.0, 1.0])  # sign: finger-frame y, then dy and dθ
+
+
+def mirror_observations(obs: torch.Tensor) -> torch.Tensor:
+    """Mirrored observations (B, h·16) (layout: :mod:`geodem_rl.sensing`)."""
+    src, sign = _ENTRY_MIRROR
+    entries = obs.reshape(obs.shape[0], -1, 16)
+    return (entries[..., src] * torch.tensor(sign, dtype=obs.dtype)).reshape(obs.shape)
+
+
+def mirror_actions(actions: torch.Tensor) -> torch.Tensor:
+    """Mirrored actions (B, 4) as class indices: dy and dθ classes k → 2 − k; dx and G unchanged."""
+    out = actions.clone()
+    out[:, 1:3] = 2.0 - actions[:, 1:3]
+    return out
+
+
+def mirror_augment(env=None, obs=None, actions=None):
+    """rsl-rl-lib symmetry function: each batch followed by its mirror image (observation groups of a
+    TensorDict alike; None stays None)."""
+    if obs is not None:
+        from tensordict import TensorDict
+
+        mirrored = TensorDict({k: mirror_observations(v) for k, v in obs.items()}, batch_size=obs.batch_size)
+        obs = torch.cat([obs, mirrored], dim=0)
+    if actions is not None:
+        actions = torch.cat([actions, mirror_actions(actions)], dim=0)
+    return obs, actions
 
 
 class _Deterministic:

@@ -57,9 +57,13 @@ PPO_DEFAULTS = {
     "schedule": "adaptive",  # the learning rate follows the policy's KL
     "desired_kl": 0.01,
     "obs_normalization": True,
+    # every mini-batch also trains on its mirror image (geodem_rl.policy.mirror_augment): the object
+    # lies ahead of the left or the right finger, and without it PPO learns one side first
+    "mirror_augmentation": True,
 }
 _RUNNER_KEYS = ("num_steps_per_env", "save_interval")
 _MODEL_KEYS = ("obs_normalization",)
+_OWN_KEYS = ("mirror_augmentation",)
 
 PRESETS = ("geotact-tabletop", "geotact-granular", "geotact")
 
@@ -71,7 +75,9 @@ MAIN_JOB = {"preset": "geotact", "objects": "cube", "num_envs": 32, "tabletop_it
 
 def train_cfg(ppo: dict) -> dict:
     """rsl-rl-lib's runner configuration for PPO settings ``ppo`` (PPO_DEFAULTS with overrides)."""
-    alg = {k: v for k, v in ppo.items() if k not in _RUNNER_KEYS + _MODEL_KEYS}
+    alg = {k: v for k, v in ppo.items() if k not in _RUNNER_KEYS + _MODEL_KEYS + _OWN_KEYS}
+    if ppo.get("mirror_augmentation"):
+        alg["symmetry_cfg"] = {"use_data_augmentation": True, "data_augmentation_func": "geodem_rl.policy:mirror_augment"}
     return {
         "num_steps_per_env": int(ppo["num_steps_per_env"]),
         "save_interval": int(ppo["save_interval"]),

@@ -17,9 +17,11 @@ from .rigid import clump_world
 
 __all__ = ["CELL_REACH", "cell_coords", "build_grid_env", "build_list_bead", "build_list_clump", "ERR_LIST_OVERFLOW", "ERR_SLOT_OVERFLOW"]
 
-# Cells are 1 / CELL_REACH of the list cut-off wide and a list scans CELL_REACH cells each way:
-# half-size cells (2) scan (5/2)³ ≈ 15.6 cut-off cubes instead of 3³ = 27, ~40 % fewer candidates.
-CELL_REACH = 2
+# Cells are 1 / CELL_REACH of the list cut-off wide and a list scans CELL_REACH cells each way.
+# Half-size cells (2) scan (5/2)³ ≈ 15.6 cut-off cubes instead of 3³ = 27, but measured on the
+# gripper-4000 bed (one thread) the lists took as long (2.09 ms against 1.93 ms) and the serial
+# grid build over 8.6× the cells five times longer (0.98 ms against 0.18 ms): 1 is faster.
+CELL_REACH = 1
 ERR_LIST_OVERFLOW = 3  # a bead list (bead–bead, or a clump sphere's beads) is full
 ERR_SLOT_OVERFLOW = 4  # a bead's clump-sphere list (objects.bead_slots) is full
 

@@ -178,3 +178,43 @@ def test_running_success_and_training_curve_plot(tmp_path):
     img = np.asarray(Image.open(out).convert("L"), dtype=float)
     assert img.std() > 10  # not a blank canvas
     assert plots_main(["curve", str(tmp_path / "missing")]) == 2
+
+
+def test_mirror_swaps_the_fingers_like_the_reflected_scene():
+    """The mirror image of a reading equals what the reflected world (y → −y about the gripper's
+    line, yaw → −yaw) reads: finger frames of a real scene, a contact point and force on the left
+    finger seen as on the right one; mirroring twice is the identity; dy and dθ flip."""
+    import geodem
+    from geodem.config import GripperConfig, ObjectConfig
+
+    from geodem_rl.policy import mirror_actions, mirror_augment, mirror_observations
+
+    cfg = geodem.SceneConfig(bed=geodem.BedConfig(count=0, container_x_m=0.4, container_y_m=0.4),
+                             objects=ObjectConfig(shapes=("cube",)), gripper=GripperConfig(enabled=True),
+                             sim=geodem.SimConfig(num_envs=2))
+    scene = geodem.Scene(cfg, progress=False)
+    y0, yaw = 0.2, 0.35
+    scene.set_gripper([0], (0.15, y0 + 0.01, 0.02), yaw=yaw, opening=0.1)
+    scene.set_gripper([1], (0.15, y0 - 0.01, 0.02), yaw=-yaw, opening=0.1)  # its mirror image
+    origins, axes = scene.finger_frames()
+    reflect = np.diag([1.0, -1.0, 1.0])
+    q = np.array([0.17, y0 + 0.07, 0.05])  # a contact point near the left finger of env 0, and its force
+    f = np.array([-2.0, -3.0, 0.5])
+    q_m = reflect @ (q - [0, y0, 0]) + [0, y0, 0]
+    p_left, f_left = axes[0, 0] @ (q - origins[0, 0]), axes[0, 0] @ f
+    p_right_m, f_right_m = axes[1, 1] @ (q_m - origins[1, 1]), axes[1, 1] @ (reflect @ f)
+    entry = torch.zeros(1, 10, 16)
+    entry[0, 0, 0:3] = torch.tensor(p_left, dtype=torch.float32)
+    entry[0, 0, 3:6] = torch.tensor(f_left, dtype=torch.float32)
+    entry[0, 0, 12:16] = torch.tensor([1.0, 1.0, -1.0, 0.0])  # the previous action: dx +1, dy +1, dθ −1
+    mirrored = mirror_observations(entry.reshape(1, 160)).reshape(1, 10, 16)
+    assert torch.allclose(mirrored[0, 0, 6:9], torch.tensor(p_right_m, dtype=torch.float32), atol=1e-6)
+    assert torch.allclose(mirrored[0, 0, 9:12], torch.tensor(f_right_m, dtype=torch.float32), atol=1e-6)
+    assert (mirrored[0, 0, 0:6] == 0).all() and mirrored[0, 0, 12:16].tolist() == [1.0, -1.0, 1.0, 0.0]
+    obs = torch.randn(5, 160)
+    assert torch.equal(mirror_observations(mirror_observations(obs)), obs)
+    acts = torch.tensor([[0.0, 0.0, 2.0, 1.0], [2.0, 1.0, 0.0, 0.0]])
+    assert mirror_actions(acts).tolist() == [[0.0, 2.0, 0.0, 1.0], [2.0, 1.0, 2.0, 0.0]]
+    both, both_acts = mirror_augment(None, TensorDict({"policy": obs, "critic": obs}, batch_size=[5]), acts[:1].repeat(5, 1))
+    assert both.batch_size[0] == 10 and torch.equal(both["critic"][5:], mirror_observations(obs))
+    assert torch.equal(both_acts[5:], mirror_actions(acts[:1].repeat(5, 1)))
