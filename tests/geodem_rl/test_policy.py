@@ -92,17 +92,17 @@ def test_arctan_mlp_has_five_linear_layers_and_rsl_rl_keys():
     assert torch.allclose(h, manual)
 
 
-def _train(tmp_path, *extra, iterations=2):
+def _train(tmp_path, *extra, iterations=2, steps=3):
     from geodem_rl.train import main
 
     argv = ["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--iterations", str(iterations),
-            "--run-dir", str(tmp_path / "run"), "--seed", "0", "--ppo", "num_steps_per_env=3", "save_interval=1", *extra]
+            "--run-dir", str(tmp_path / "run"), "--seed", "0", "--ppo", f"num_steps_per_env={steps}", "save_interval=1", *extra]
     assert main(argv) == 0
     return tmp_path / "run"
 
 
 def test_resume_continues_iterations_optimizer_and_episode_log(tmp_path):
-    run = _train(tmp_path, iterations=2)
+    run = _train(tmp_path, iterations=2, steps=6)  # 24 env steps: episodes end in them (this seed)
     ck = sorted((run / "tabletop").glob("model_*.pt"))
     assert [p.name for p in ck] == ["model_0.pt", "model_1.pt"]
     saved1 = torch.load(run / "tabletop" / "model_1.pt", weights_only=False)
@@ -116,10 +116,10 @@ def test_resume_continues_iterations_optimizer_and_episode_log(tmp_path):
     from geodem_rl.train import main
 
     assert main(["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--iterations", "3",
-                 "--run-dir", str(run), "--resume", "--ppo", "num_steps_per_env=3", "save_interval=1"]) == 0
+                 "--run-dir", str(run), "--resume", "--ppo", "num_steps_per_env=6", "save_interval=1"]) == 0
     saved2 = torch.load(run / "tabletop" / "model_2.pt", weights_only=False)
     assert saved2["iter"] == 2
-    assert saved2["infos"]["env_steps"] == steps_at_1 + 3 * 2
+    assert saved2["infos"]["env_steps"] == steps_at_1 + 6 * 2
     # the optimiser state was loaded: Adam's step count went on from the checkpoint's
     step1 = max(s["step"] for s in saved1["optimizer_state_dict"]["state"].values())
     step2 = max(s["step"] for s in saved2["optimizer_state_dict"]["state"].values())
