@@ -67,7 +67,7 @@ _OWN_KEYS = ("mirror_augmentation",)
 
 PRESETS = ("geotact-tabletop", "geotact-granular", "geotact")
 
-# The README's main job (no arguments): a small real curriculum on CPU (measured 9–12 minutes on 2
+# The README's main job (no arguments): a small real curriculum on CPU (measured 13.7 minutes on 2
 # cores), fine-tuned in a shallow 1500-bead bed to keep it short.
 MAIN_JOB = {"preset": "geotact", "objects": "cube", "num_envs": 32, "tabletop_iterations": 30, "iterations": 2,
             "granular_num_envs": 4, "beads": 1500, "eval_trials": 20, "run_dir": "runs/main"}
