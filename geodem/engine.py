@@ -583,10 +583,10 @@ class BeadEngine:
             self._write_history(e, np.ascontiguousarray(history["nbr_count"], dtype=np.int32),
                                 np.ascontiguousarray(history["nbr"], dtype=np.int32), f32(history["shear"]),
                                 f32(history["wall_shear"]), f32(history["x_ref"]))
-            if self.has_object and "bc_count" not in history:  # a bed saved without an object
-                self._mark_rebuild(e)
-                return
             if self.has_object:
+                if "bc_count" not in history:  # a bed saved without an object: build its lists afresh
+                    self._mark_rebuild(e)
+                    return
                 self._write_bead_clump_history(e, np.ascontiguousarray(history["bc_count"], dtype=np.int32),
                                                np.ascontiguousarray(history["bc_nbr"], dtype=np.int32),
                                                f32(history["bc_shear"]))
