@@ -1,8 +1,9 @@
-"""Task-level throughput of the granular retrieval task: env-steps/s of one policy action, and the
-seconds an episode spends in its start (bed restore + descend/shake/approach) and its grasp-and-lift.
+"""Task-level throughput of the retrieval task: env-steps/s of one policy action, and the seconds an
+episode spends in its start (bed restore + descend/shake/approach) and its grasp-and-lift.
 
     python benchmarks/task_steps.py --physics fast --num-envs 4 --steps 20 --json
     python benchmarks/task_steps.py --physics paper --num-envs 1 --steps 5
+    python benchmarks/task_steps.py --mode tabletop --num-envs 64 --steps 8   # no beads (GEOTACT-tabletop)
 
 The bank of settled beds is built (or loaded) first and not timed. Then, for ``--num-envs`` envs of
 4000 beads (``--beads``) with the cube (``--object``):
@@ -24,7 +25,7 @@ import time
 import numpy as np
 
 
-def run(physics: str, num_envs: int, steps: int, beads: int, obj: str, seed: int) -> dict:
+def run(physics: str, num_envs: int, steps: int, beads: int, obj: str, seed: int, mode: str = "granular") -> dict:
     import torch
 
     import geodem
@@ -33,7 +34,7 @@ def run(physics: str, num_envs: int, steps: int, beads: int, obj: str, seed: int
 
     geodem.init()
     t0 = time.perf_counter()
-    env = RetrievalEnv(TaskConfig(mode="granular", objects=(obj,), num_envs=num_envs, seed=seed, physics=physics,
+    env = RetrievalEnv(TaskConfig(mode=mode, objects=(obj,), num_envs=num_envs, seed=seed, physics=physics,
                                   beads=beads, max_episode_steps=steps + 1), progress=True)
     setup = time.perf_counter() - t0  # bank (built or loaded), compile, first episode start
     spent = {"_draw": 0.0, "_approach": 0.0}  # the episode start's two parts, timed where they run
@@ -63,7 +64,7 @@ def run(physics: str, num_envs: int, steps: int, beads: int, obj: str, seed: int
     env._grasp(np.arange(num_envs))
     grasp = time.perf_counter() - t0
     sc = env.scene
-    return {"physics": physics, "num_envs": num_envs, "beads": beads, "object": obj, "steps": steps,
+    return {"mode": mode, "physics": physics, "num_envs": num_envs, "beads": sc.num_beads, "object": obj, "steps": steps,
             "substeps_per_action": env._unit_substeps, "dt_s": sc.dt, "threads": sc.threads,
             "env_steps_per_s": num_envs * steps / moves, "episode_start_s_per_env": start / num_envs,
             "reset_s_per_env": spent["_draw"] / num_envs, "approach_s_per_env": spent["_approach"] / num_envs,
@@ -73,7 +74,8 @@ def run(physics: str, num_envs: int, steps: int, beads: int, obj: str, seed: int
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="Env-steps/s of the granular retrieval task.")
+    ap = argparse.ArgumentParser(description="Env-steps/s of the retrieval task.")
+    ap.add_argument("--mode", choices=["granular", "tabletop"], default="granular")
     ap.add_argument("--physics", choices=["paper", "fast"], default="fast")
     ap.add_argument("--num-envs", type=int, default=4)
     ap.add_argument("--steps", type=int, default=20, help="timed action steps (< the 100-step episode limit)")
@@ -85,11 +87,11 @@ def main(argv=None) -> int:
     if not 1 <= args.steps < 100 or args.num_envs < 1:
         print("error: --steps must be in [1, 99] and --num-envs >= 1", file=sys.stderr)
         return 2
-    res = run(args.physics, args.num_envs, args.steps, args.beads, args.object, args.seed)
+    res = run(args.physics, args.num_envs, args.steps, args.beads, args.object, args.seed, args.mode)
     if args.json:
         print(json.dumps(res))
     else:
-        print(f"{res['physics']}: {res['num_envs']} envs × {res['beads']} beads, {res['threads']} threads: "
+        print(f"{res['mode']}, {res['physics']}: {res['num_envs']} envs × {res['beads']} beads, {res['threads']} threads: "
               f"{res['env_steps_per_s']:.2f} env-steps/s ({res['substeps_per_action']} substeps per action); "
               f"episode start {res['episode_start_s_per_env']:.2f} s/env (reset {res['reset_s_per_env']:.2f}, "
               f"approach {res['approach_s_per_env']:.2f}), grasp-and-lift {res['grasp_lift_s_per_env']:.2f} s/env")

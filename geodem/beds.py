@@ -21,7 +21,7 @@ from .config import BedConfig, GripperConfig, SceneConfig, config_hash, lattice_
 __all__ = ["PHYSICS_VERSION", "lattice_positions", "near_points", "bed_seed", "cache_dir", "BedBank"]
 
 # Bump whenever the contact law, the integrator or the bed construction changes.
-PHYSICS_VERSION = 4
+PHYSICS_VERSION = 5
 
 
 def lattice_positions(bed: BedConfig, rng: np.random.Generator, exclude=None) -> np.ndarray:

@@ -103,7 +103,9 @@ class BeadEngine:
         self.max_overlap_fraction = sim.max_overlap_fraction
         self.contact2_bc = (r + rc) ** 2
         self.list_cut2_bc = (r + rc + skin) ** 2
-        self.half_skin2_clump = (0.45 * skin) ** 2
+        # the object's and the fingers' skin rule (see integrate_object, update_gripper): a clump
+        # sphere's list and whether it is active hold while both moved at most this far since the build
+        self.half_skin_clump = 0.45 * skin
         g = cfg.gripper
         self.finger_radius = g.finger_radius_m
         self.finger_length = g.finger_length_m
@@ -215,7 +217,11 @@ class BeadEngine:
         self.cl_old_shear = ti.field(vec, shape=(E, S, Kc))
         self.cl_plane_shear = ti.field(vec, shape=(E, S, n_planes))
         self.cl_finger_shear = ti.field(vec, shape=(E, S, 2))
-        self.cl_x_ref = ti.field(vec, shape=(E, S))
+        self.cl_x_ref = ti.field(vec, shape=(E, S))  # list position (at the last build), m
+        self.cl_active = ti.field(ti.i32, shape=(E, S))  # evaluated until the next build (see build_list_clump)
+        self.obj_x_ref = ti.field(vec, shape=E)  # pose at the last build
+        self.obj_q_ref = ti.field(ti.types.vector(4, ti.f32), shape=E)
+        self.obj_rmax = ti.field(ti.f32, shape=E)  # largest clump-sphere distance from the centre of mass, m
         self.cl_pos = ti.field(vec, shape=(E, S))  # world centre at the current substep, m
         self.cl_vel = ti.field(vec, shape=(E, S))  # its velocity, m/s
         self.cl_force = ti.field(vec, shape=(E, S))  # N, on the sphere
@@ -240,6 +246,7 @@ class BeadEngine:
         self.gr_bead_push = ti.field(ti.i32, shape=(E, 2))
         self.gr_bead_max = ti.field(ti.f32, shape=(E, 2))  # largest bead force magnitude this substep, N
         self.gr_stalls = ti.field(ti.i32, shape=E)  # moves ended by the protective stop (diagnostic)
+        self.gr_fc_ref = ti.field(vec, shape=(E, 2))  # finger centres at the last list build, m
         self.bead_finger_shear = ti.field(vec, shape=(E, N, 2))
         self.bf_force = ti.field(vec, shape=(E, N, 2))  # force of each bead on each finger, N
         self.bf_point = ti.field(vec, shape=(E, N, 2))  # its contact point on the finger, m
@@ -284,7 +291,7 @@ class BeadEngine:
                 if ti.static(self.has_object):
                     if not stop:
                         for flat in range(clo, chi):
-                            update_clump_sphere(self, self.active_ids[flat // nc], flat % nc, par)
+                            update_clump_sphere(self, self.active_ids[flat // nc], flat % nc, par, rebuild)
                 k += 1
                 self._barrier(k)
                 if stop:
@@ -366,7 +373,7 @@ class BeadEngine:
     def _phase_clumps(self, par: ti.i32):
         for e, s in ti.ndrange(self.n_envs, self.n_clump_items):
             if not self.stop[None] and self.active[e]:
-                update_clump_sphere(self, e, s, par)
+                update_clump_sphere(self, e, s, par, self.need_rebuild[e])
 
     @ti.kernel
     def _phase_grid(self, par: ti.i32):
@@ -590,7 +597,9 @@ class BeadEngine:
                 self._write_bead_clump_history(e, np.ascontiguousarray(history["bc_count"], dtype=np.int32),
                                                np.ascontiguousarray(history["bc_nbr"], dtype=np.int32),
                                                f32(history["bc_shear"]))
-            if int(self.need_rebuild[e]) == 1:  # the restored lists are valid as they are
+            # the restored lists are valid as they are; with an object they are rebuilt all the same
+            # (set_object asked for it), which decides which clump spheres are active
+            if int(self.need_rebuild[e]) == 1 and not self.has_object:
                 self.need_rebuild[e] = 0
                 self.n_need[None] = int(self.n_need[None]) - 1
 
@@ -615,17 +624,19 @@ class BeadEngine:
     @ti.kernel
     def _write_object(self, e: ti.i32, par: ti.i32, local: ti.types.ndarray(), n: ti.i32, mass: ti.f32,
                       inertia: ti.types.vector(3, ti.f32), x: ti.types.vector(3, ti.f32), q: ti.types.vector(4, ti.f32),
-                      v: ti.types.vector(3, ti.f32), w: ti.types.vector(3, ti.f32)):
+                      v: ti.types.vector(3, ti.f32), w: ti.types.vector(3, ti.f32), rmax: ti.f32):
         for s in range(self.max_clump):
             if s < n:
                 self.clump_local[e, s] = ti.Vector([local[s, 0], local[s, 1], local[s, 2]])
             self.cl_nbr_count[e, s] = 0
+            self.cl_active[e, s] = 0  # decided at the list build that set_object asks for
             for p in range(self.cl_plane_shear.shape[2]):
                 self.cl_plane_shear[e, s, p] = ti.Vector([0.0, 0.0, 0.0])
             for f in range(2):
                 self.cl_finger_shear[e, s, f] = ti.Vector([0.0, 0.0, 0.0])
                 self.cl_finger_force[e, s, f] = ti.Vector([0.0, 0.0, 0.0])
         self.clump_count[e] = n
+        self.obj_rmax[e] = rmax
         self.obj_mass[e] = mass
         self.obj_inertia[e] = inertia
         self.obj_free[e] = 1
@@ -643,7 +654,8 @@ class BeadEngine:
         local = np.ascontiguousarray(local, dtype=np.float32)
         if len(local) > self.max_clump:
             raise ValueError(f"object has {len(local)} clump spheres; this scene holds at most {self.max_clump}")
-        self._write_object(e, self.cur, local, len(local), float(mass), _vec(inertia), _vec(x), _vec(q, 4), _vec(v), _vec(w))
+        rmax = float(np.linalg.norm(local.astype(np.float64), axis=1).max()) if len(local) else 0.0
+        self._write_object(e, self.cur, local, len(local), float(mass), _vec(inertia), _vec(x), _vec(q, 4), _vec(v), _vec(w), rmax)
         self._mark_rebuild(e)
 
     def object_state(self) -> dict[str, np.ndarray]:
@@ -708,8 +720,11 @@ class BeadEngine:
 
     def set_gripper(self, e: int, pos, yaw: float, opening: float) -> None:
         """Place env e's gripper (tip-level centre pos (m), yaw (rad), opening (m)) at rest; the
-        fingers' contacts start afresh (no tangential history)."""
+        fingers' contacts start afresh (no tangential history). With an object the lists are rebuilt
+        (which clump spheres are near a finger is decided there)."""
         self._clear_finger_history(e)
+        if self.has_object:
+            self._mark_rebuild(e)
         self.gr_pos[e] = _vec(pos)
         self.gr_yaw[e] = float(yaw)
         self.gr_axes[e] = _vec((-math.sin(yaw), math.cos(yaw), 0.0))

@@ -10,19 +10,13 @@ import taichi as ti
 
 from ..contact import clear_history, hertz_mindlin
 from .gripper import BEAD_PUSH_SCALE, finger_contact, finger_near
-from .guards import report_guard
+from .guards import flag_rebuild, report_guard
 from .rigid import clump_forces, clump_world
 
 __all__ = ["advance_bead", "advance_clump", "ERR_SPEED", "ERR_OVERLAP"]
 
 ERR_SPEED = 1
 ERR_OVERLAP = 2
-
-
-@ti.func
-def _flag_rebuild(st: ti.template(), e):
-    if ti.atomic_max(st.need_rebuild[e], 1) == 0:
-        ti.atomic_add(st.n_need[None], 1)
 
 
 @ti.func
@@ -121,18 +115,16 @@ def advance_bead(st: ti.template(), e, i, par, record):
         report_guard(st, ERR_OVERLAP, e, i, max_delta)
     moved = x_new - st.x_ref[e, i]
     if moved.dot(moved) > st.half_skin2:
-        _flag_rebuild(st, e)
+        flag_rebuild(st, e)
 
 
 @ti.func
 def advance_clump(st: ti.template(), e, s, par, record):
-    """Forces on clump sphere s of env e's object (the object integrates after all spheres)."""
-    if s < st.clump_count[e]:
-        p, overlap_frac = clump_forces(st, e, s, par, record)
+    """Forces on clump sphere s of env e's object (the object integrates after all spheres). Only
+    spheres marked active at the last list build are evaluated: the others have no contact until
+    the next build (see :func:`geodem.kernels.grid.build_list_clump`). The skin rule of the object
+    is checked once per object, in :func:`geodem.kernels.rigid.integrate_object`."""
+    if s < st.clump_count[e] and st.cl_active[e, s]:
+        _, overlap_frac = clump_forces(st, e, s, par, record)
         if overlap_frac > st.max_overlap_fraction:
             report_guard(st, ERR_OVERLAP, e, st.n_beads + s, overlap_frac * st.clump_radius)
-        # The object moves between list builds as beads do: the same skin rule applies.
-        # p is this substep's start position, one substep behind the beads' check: keep a margin.
-        moved = p - st.cl_x_ref[e, s]
-        if moved.dot(moved) > st.half_skin2_clump:
-            _flag_rebuild(st, e)

@@ -12,6 +12,7 @@ last build; tangential history follows its partner through a rebuild.
 
 import taichi as ti
 
+from .gripper import finger_centre, finger_near
 from .guards import report_guard
 from .rigid import clump_world
 
@@ -60,6 +61,12 @@ def build_grid_env(st: ti.template(), e, par):
     """Counting sort of env e's items into cells (one thread; ascending item index within a cell)."""
     n = _n_items(st, e)
     st.rebuilds[e] += 1
+    if ti.static(st.has_object):  # the poses the skin rules of the object and the fingers start from
+        st.obj_x_ref[e] = st.obj_x[par, e]
+        st.obj_q_ref[e] = st.obj_q[par, e]
+        if ti.static(st.has_gripper):
+            for fi in ti.static(range(2)):
+                st.gr_fc_ref[e, fi] = finger_centre(st, e, fi)
     for c in range(st.n_cells + 1):
         st.cell_start[e, c] = 0
     for j in range(n):
@@ -167,7 +174,12 @@ def build_list_bead(st: ti.template(), e, i, par):
 
 @ti.func
 def build_list_clump(st: ti.template(), e, s, par):
-    """Rebuild clump sphere s's list of nearby beads (its own contact history, kept across rebuilds)."""
+    """Rebuild clump sphere s's list of nearby beads (its own contact history, kept across rebuilds),
+    and decide whether it is active until the next build: whether it has a bead in its list, or lies
+    within r_c + skin of a plane, or within the finger reach of :func:`finger_near` widened by the skin.
+    Until the next build the sphere and each finger move at most ``half_skin_clump`` (0.45 skin)
+    from where they are now, so an inactive sphere touches nothing and is not evaluated; its
+    tangential histories are zero (it was evaluated, and out of contact, when it was last near)."""
     if s < st.clump_count[e]:
         n_old = st.cl_nbr_count[e, s]
         for k in range(n_old):
@@ -180,3 +192,13 @@ def build_list_clump(st: ti.template(), e, s, par):
             cnt = st.max_nbr_clump
         _carry_history(st.cl_nbr, st.cl_nbr_count, st.cl_shear, st.cl_old_nbr, st.cl_old_shear, e, s, cnt, n_old)
         st.cl_x_ref[e, s] = p
+        rc = st.clump_radius
+        active = cnt > 0
+        for pl in ti.static(range(len(st.planes))):
+            if p.dot(ti.Vector(st.planes[pl][0])) - st.planes[pl][1] < rc + st.skin:
+                active = True
+        if ti.static(st.has_gripper):
+            for fi in ti.static(range(2)):
+                if finger_near(st, e, fi, p, rc + st.skin):
+                    active = True
+        st.cl_active[e, s] = ti.cast(active, ti.i32)

@@ -10,8 +10,9 @@ the finger axis towards the tip, x along the closing axis towards the other fing
 import taichi as ti
 
 from ..contact import clear_history, hertz_mindlin
+from .guards import flag_rebuild
 
-__all__ = ["BEAD_PUSH_SCALE", "finger_axes", "set_axes", "finger_segment", "finger_near", "finger_contact", "update_gripper", "read_tactile"]
+__all__ = ["BEAD_PUSH_SCALE", "finger_axes", "set_axes", "finger_centre", "finger_segment", "finger_near", "finger_contact", "update_gripper", "read_tactile"]
 
 BEAD_PUSH_SCALE = 1.0e4  # fixed-point units per N of the beads' summed push on a finger (0.1 mN)
 
@@ -28,6 +29,13 @@ def finger_axes(st: ti.template(), e):
 def set_axes(st: ti.template(), e):
     yaw = st.gr_yaw[e]
     st.gr_axes[e] = ti.Vector([-ti.sin(yaw), ti.cos(yaw), 0.0])
+
+
+@ti.func
+def finger_centre(st: ti.template(), e, fi: ti.template()):
+    """Tip-level centre of finger fi (world, m)."""
+    sign = 1.0 if ti.static(fi == 0) else -1.0
+    return st.gr_pos[e] + sign * 0.5 * st.gr_open[e] * st.gr_axes[e]
 
 
 @ti.func
@@ -48,8 +56,7 @@ def finger_near(st: ti.template(), e, fi: ti.template(), p, radius):
     than any sphere and finger can close in one substep). A sphere beyond it has no contact and a
     zero history with this finger (cleared when it was last near, or when the gripper was placed),
     so its evaluation can be skipped without changing any result."""
-    sign = 1.0 if ti.static(fi == 0) else -1.0
-    c = st.gr_pos[e] + sign * 0.5 * st.gr_open[e] * st.gr_axes[e]
+    c = finger_centre(st, e, fi)
     dx = p[0] - c[0]
     dy = p[1] - c[1]
     reach = radius + st.finger_radius + st.finger_margin
@@ -146,6 +153,12 @@ def update_gripper(st: ti.template(), e):
     for fi in ti.static(range(2)):
         st.gr_bead_push[e, fi] = 0
         st.gr_bead_max[e, fi] = 0.0
+        if ti.static(st.has_object):
+            # which clump spheres are near a finger is decided at a list build (build_list_clump):
+            # rebuild before a finger has moved more than half_skin_clump sideways since
+            moved = finger_centre(st, e, fi) - st.gr_fc_ref[e, fi]
+            if moved[0] * moved[0] + moved[1] * moved[1] > st.half_skin_clump * st.half_skin_clump:
+                flag_rebuild(st, e)
 
 
 @ti.func

@@ -1,12 +1,14 @@
-"""Guards: a kernel that finds a run going wrong records a code and where it happened.
+"""Guards and flags raised from inside a substep.
 
-What is recorded does not depend on thread timing: per code, the lowest (env, bead) that tripped it
-and the largest value seen (both order-independent atomics).
+A kernel that finds a run going wrong records a code and where it happened. What is recorded does
+not depend on thread timing: per code, the lowest (env, bead) that tripped it and the largest value
+seen (both order-independent atomics). :func:`flag_rebuild` asks for an env's lists to be rebuilt
+before the next substep.
 """
 
 import taichi as ti
 
-__all__ = ["report_guard"]
+__all__ = ["report_guard", "flag_rebuild"]
 
 
 @ti.func
@@ -15,3 +17,10 @@ def report_guard(st: ti.template(), code: ti.template(), e, i, value):
     ti.atomic_min(st.err_where[code], e * (st.n_beads + st.n_clump_items) + i)
     ti.atomic_max(st.err_value[code], value)
     ti.atomic_max(st.err_code[None], code)
+
+
+@ti.func
+def flag_rebuild(st: ti.template(), e):
+    """Rebuild env e's lists at the start of the next substep."""
+    if ti.atomic_max(st.need_rebuild[e], 1) == 0:
+        ti.atomic_add(st.n_need[None], 1)

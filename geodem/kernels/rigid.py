@@ -11,6 +11,7 @@ import taichi as ti
 
 from ..contact import clear_history, hertz_mindlin
 from .gripper import finger_contact, finger_near
+from .guards import flag_rebuild
 
 __all__ = ["quat_rotate", "quat_rotate_inv", "quat_mul", "update_clump_sphere", "clump_world", "clump_forces", "integrate_object"]
 
@@ -43,10 +44,11 @@ def quat_rotate_inv(q, v):
 
 
 @ti.func
-def update_clump_sphere(st: ti.template(), e, s, par):
+def update_clump_sphere(st: ti.template(), e, s, par, every):
     """Store the world position and velocity of clump sphere s from the object state at ``par``
-    (done once per substep, before any force is computed)."""
-    if s < st.clump_count[e]:
+    (done once per substep, before any force is computed): of every sphere when ``every`` (a list
+    build may follow), else of the active ones only (no other sphere is read until the next build)."""
+    if s < st.clump_count[e] and (every or st.cl_active[e, s]):
         arm = quat_rotate(st.obj_q[par, e], st.clump_local[e, s])
         st.cl_pos[e, s] = st.obj_x[par, e] + arm
         st.cl_vel[e, s] = st.obj_v[par, e] + st.obj_w[par, e].cross(arm)
@@ -120,17 +122,21 @@ def clump_forces(st: ti.template(), e, s, par, record):
 
 @ti.func
 def integrate_object(st: ti.template(), e, par):
-    """Sum the clump-sphere forces of env e's object (in sphere order) and integrate it into 1 - par."""
+    """Sum the forces of env e's active clump spheres (in sphere order; the others carry none) and
+    integrate the object into 1 - par. Also the object's skin rule: lists are rebuilt before any
+    clump sphere has moved more than ``half_skin_clump`` from where it was at the last build."""
     force = st.obj_mass[e] * st.gravity
     torque = ti.Vector([0.0, 0.0, 0.0])
     for s in range(st.clump_count[e]):
-        force += st.cl_force[e, s]
-        torque += st.cl_torque[e, s]
+        if st.cl_active[e, s]:
+            force += st.cl_force[e, s]
+            torque += st.cl_torque[e, s]
     if ti.static(st.has_gripper):
         for fi in ti.static(range(2)):
             grip = ti.Vector([0.0, 0.0, 0.0])
             for s in range(st.clump_count[e]):
-                grip += st.cl_finger_force[e, s, fi]
+                if st.cl_active[e, s]:
+                    grip += st.cl_finger_force[e, s, fi]
             st.gr_object_force[e, fi] = grip
     q = st.obj_q[par, e]
     v = st.obj_v[par, e]
@@ -151,3 +157,10 @@ def integrate_object(st: ti.template(), e, par):
     st.obj_q[1 - par, e] = q
     st.obj_L[1 - par, e] = L
     st.obj_w[1 - par, e] = quat_rotate(q, quat_rotate_inv(q, L) / st.obj_inertia[e])
+    # a sphere at ρ ≤ r_max from the centre has moved at most |Δx| + 2 ρ sin(θ/2) since the build,
+    # θ the rotation q ⊗ q_ref⁻¹ (whose vector part has length sin(θ/2))
+    qr = st.obj_q_ref[e]
+    dq = quat_mul(q, ti.Vector([qr[0], -qr[1], -qr[2], -qr[3]]))
+    moved = (st.obj_x[1 - par, e] - st.obj_x_ref[e]).norm() + 2.0 * st.obj_rmax[e] * ti.Vector([dq[1], dq[2], dq[3]]).norm()
+    if moved > st.half_skin_clump:
+        flag_rebuild(st, e)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import geodem
-from geodem.config import ObjectConfig
+from geodem.config import GripperConfig, ObjectConfig
 
 COUNT = 300
 R = 0.007
@@ -127,3 +127,57 @@ def test_bead_and_clump_sphere_lists_equal_brute_force():
         builds += prev is None or not np.array_equal(prev, x_ref)
         prev = x_ref
     assert seen > 200 and builds >= 3  # the cube sank into the bed and the lists were rebuilt
+
+
+def test_inactive_clump_spheres_touch_nothing():
+    """Only the clump spheres marked active at a list build are evaluated until the next. A cube
+    dropped on the floor beside a layer of 100 beads is gripped: the fingers come down on either
+    side (one among the beads), turn, close and lift it. At every check no inactive sphere is
+    within contact of a bead, a wall, the floor or a finger, nor holds a contact history; and the
+    active set changes as the fingers and the object move."""
+    cfg = geodem.SceneConfig(bed=geodem.BedConfig(count=100, container_x_m=0.2, container_y_m=0.2),
+                             objects=ObjectConfig(shapes=("cube",)), gripper=GripperConfig(enabled=True),
+                             sim=geodem.SimConfig(num_envs=1, seed=5))
+    scene = geodem.Scene(cfg, progress=False)
+    scene.set_gripper(None, (0.1, 0.15, 0.25), opening=0.09)
+    scene.set_object([0], "cube", (0.1, 0.15, 0.05))
+    eng, g = scene._engine, cfg.gripper
+    rc = cfg.objects.sphere_radius_m
+    checks, seen, active_sets = 0, {"bead": 0, "plane": 0, "finger": 0}, set()
+
+    def check():
+        nonlocal checks
+        s_n = len(scene.clump_spheres(0)[0])
+        p = scene.clump_spheres(0)[0].astype(np.float64)
+        active = eng.cl_active.to_numpy()[0, :s_n].astype(bool)
+        x = scene.bead_positions()[0].astype(np.float64)
+        bead_gap = np.linalg.norm(p[:, None, :] - x[None, :, :], axis=-1).min(axis=1) - (R + rc)
+        plane_gap = np.minimum.reduce([p[:, 2], p[:, 0], 0.2 - p[:, 0], p[:, 1], 0.2 - p[:, 1]]) - rc
+        origins, _ = scene.finger_frames()
+        finger_gap = np.min([np.hypot(p[:, 0] - o[0], p[:, 1] - o[1]) for o in origins[0]], axis=0) - (rc + g.finger_radius_m)
+        for name, gap in (("bead", bead_gap), ("plane", plane_gap), ("finger", finger_gap)):
+            assert (gap[~active] > -1e-6).all(), name
+            seen[name] += int((gap[active] < 0).sum())
+        hist = eng.object_history()
+        for key in ("cl_plane_shear", "cl_finger_shear"):
+            assert not hist[key][0, :s_n][~active].any(), key
+        assert not eng.cl_finger_force.to_numpy()[0, :s_n][~active].any()
+        active_sets.add(active.tobytes())
+        checks += 1
+
+    def run(n, chunk=37):
+        while n > 0:
+            scene.step(min(chunk, n))
+            n -= chunk
+            check()
+
+    run(2000)
+    run(scene.move_gripper(None, (0.0, 0.0, -0.24), speed=0.2))
+    run(scene.move_gripper(None, (0.0, 0.0, 0.0), rotation=-0.1))
+    scene.close_gripper(None)
+    run(3000)
+    z0 = scene.object_state()["x"][0, 2]
+    run(scene.move_gripper(None, (0.0, 0.0, 0.05), speed=0.1))
+    assert checks > 50 and len(active_sets) > 5
+    assert all(v > 0 for v in seen.values()), seen  # every kind of contact happened among the active
+    assert scene.object_state()["x"][0, 2] - z0 > 0.03  # the cube was lifted
