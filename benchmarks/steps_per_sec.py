@@ -10,7 +10,7 @@ floor, kinetic energy at the end, escaped beads (all envs).
   python benchmarks/steps_per_sec.py --scene settle-4000 --threads 2 --json
   python benchmarks/steps_per_sec.py --series --repeats 5     # num_envs 1/4/16 × 4000 beads, interleaved rounds
   python benchmarks/steps_per_sec.py --anchor liggghts        # LIGGGHTS in the same run, ratio
-  python benchmarks/steps_per_sec.py --scene gripper-4000 --vs-bed   # object + moving gripper vs bed only
+  python benchmarks/steps_per_sec.py --scene gripper-4000 --vs-bed --repeats 5   # object + moving gripper vs bed only, alternating rounds
 """
 
 from __future__ import annotations
@@ -67,38 +67,71 @@ def escaped(x: np.ndarray, lx: float, ly: float) -> int:
     return int(((x[..., 0] < 0) | (x[..., 0] > lx) | (x[..., 1] < 0) | (x[..., 1] > ly) | (x[..., 2] < 0)).sum())
 
 
-def run_geodem(name: str, num_envs: int, repeats: int, progress: bool) -> dict:
+def _scene(name: str, num_envs: int):
+    """A scene of ``name`` and its start lattice (numpy's default_rng(12345), as the anchors')."""
     import geodem
     from geodem.beds import lattice_positions
 
     cfg = scene_config(name, num_envs)
-    scene = geodem.Scene(cfg)
-    start = lattice_positions(cfg.bed, np.random.default_rng(12345))
-    best = None
+    return geodem.Scene(cfg), lattice_positions(cfg.bed, np.random.default_rng(12345))
+
+
+def _timed_rep(scene, start) -> tuple[float, float]:
+    """One repetition: bring the scene to its timed state (untimed), then time TIMED_STEPS
+    substeps. Returns (settle s, timed s) of wall time."""
+    cfg = scene.config
     gripper = cfg.gripper.enabled
+    if gripper:
+        scene.reset()  # episode layout: cube ahead of a finger, the beads' lattice around them
+    else:
+        scene.set_beads(None, start)
+    t0 = time.perf_counter()
+    if gripper:
+        # the layout's lattice starts taller (sites are removed around the object and the
+        # fingers): settle until at rest, as the bed-only scene is after its settle steps
+        scene.settle(GRIPPER_SETTLE_S, ke_per_bead_j=REST_KE_PER_BEAD_J, progress=False)
+        scene.move_gripper(None, (0.1 * TIMED_STEPS * cfg.sim.dt_s, 0.0, 0.0), speed=0.1)
+    else:
+        scene.step(SETTLE_STEPS)
+    t1 = time.perf_counter()
+    scene.step(TIMED_STEPS)
+    return t1 - t0, time.perf_counter() - t1
+
+
+def _rate(scene, wall: float) -> float:
+    return scene.num_envs * scene.num_beads * TIMED_STEPS / wall
+
+
+def run_geodem(name: str, num_envs: int, repeats: int, progress: bool) -> dict:
+    scene, start = _scene(name, num_envs)
+    best = None
     for rep in range(repeats):
-        if gripper:
-            scene.reset()  # episode layout: cube ahead of a finger, the beads' lattice around them
-        else:
-            scene.set_beads(None, start)
-        t0 = time.perf_counter()
-        if gripper:
-            # the layout's lattice starts taller (sites are removed around the object and the
-            # fingers): settle until at rest, as the bed-only scene is after its settle steps
-            scene.settle(GRIPPER_SETTLE_S, ke_per_bead_j=REST_KE_PER_BEAD_J, progress=False)
-        else:
-            scene.step(SETTLE_STEPS)
-        if gripper:
-            scene.move_gripper(None, (0.1 * TIMED_STEPS * cfg.sim.dt_s, 0.0, 0.0), speed=0.1)
-        t1 = time.perf_counter()
-        scene.step(TIMED_STEPS)
-        t2 = time.perf_counter()
-        wall = t2 - t1
+        settle, wall = _timed_rep(scene, start)
         if progress:
-            print(f"  rep {rep + 1}/{repeats}: settle {t1 - t0:.2f} s, timed {wall:.2f} s", file=sys.stderr)
-        if best is None or wall < best:
-            best = wall
-    return {**scene_figures(scene, name, num_envs * cfg.bed.count * TIMED_STEPS / best), "timed_wall_s": best}
+            print(f"  rep {rep + 1}/{repeats}: settle {settle:.2f} s, timed {wall:.2f} s", file=sys.stderr)
+        best = wall if best is None else min(best, wall)
+    return {**scene_figures(scene, name, _rate(scene, best)), "timed_wall_s": best}
+
+
+def run_vs_bed(name: str, num_envs: int, rounds: int, progress: bool) -> dict:
+    """``name`` and settle-4000 timed in alternating rounds (one repetition of each per round), so
+    that the machine's drift hits both alike: each throughput is its best round, the ratio the
+    median over rounds of the round's ratio (its range is kept too)."""
+    scene, start = _scene(name, num_envs)
+    bed, bed_start = _scene("settle-4000", num_envs)
+    ratios, best, best_bed = [], None, None
+    for k in range(rounds):
+        _, wall = _timed_rep(scene, start)
+        _, wall_bed = _timed_rep(bed, bed_start)
+        ratios.append(_rate(scene, wall) / _rate(bed, wall_bed))
+        best = wall if best is None else min(best, wall)
+        best_bed = wall_bed if best_bed is None else min(best_bed, wall_bed)
+        if progress:
+            print(f"  round {k + 1}/{rounds}: {name} {wall:.2f} s, settle-4000 {wall_bed:.2f} s, ratio {ratios[-1]:.3f}",
+                  file=sys.stderr)
+    return {**scene_figures(scene, name, _rate(scene, best)), "timed_wall_s": best,
+            "bed_only_particle_steps_per_s": _rate(bed, best_bed), "ratio_vs_bed_only": float(np.median(ratios)),
+            "ratio_rounds": [float(r) for r in ratios]}
 
 
 def scene_figures(scene, name: str, rate: float) -> dict:
@@ -179,7 +212,8 @@ def main(argv=None) -> None:
     ap.add_argument("--series", action="store_true", help="batched series: num_envs 1, 4, 16 × settle-4000, timed in interleaved rounds (--repeats, at least 3)")
     ap.add_argument("--anchor", choices=["liggghts"], default=None,
                     help="also run LIGGGHTS (ranks = threads) in this run and print the ratio")
-    ap.add_argument("--vs-bed", action="store_true", help="also run settle-4000 and print the ratio to it")
+    ap.add_argument("--vs-bed", action="store_true",
+                    help="also time settle-4000, in alternating rounds (--repeats, at least 3), and print the median ratio")
     ap.add_argument("--json", action="store_true", help="print the result as one JSON line (the last line)")
     args = ap.parse_args(argv)
     if args.num_envs < 1 or args.repeats < 1 or (args.threads is not None and args.threads < 1):
@@ -191,12 +225,10 @@ def main(argv=None) -> None:
     results = []
     if args.series:
         results = run_series(max(args.repeats, 3), not args.json)
+    elif args.vs_bed:
+        results.append(run_vs_bed(args.scene, args.num_envs, max(args.repeats, 3), not args.json))
     else:
         results.append(run_geodem(args.scene, args.num_envs, args.repeats, not args.json))
-    if args.vs_bed:
-        bed = run_geodem("settle-4000", args.num_envs, args.repeats, not args.json)
-        results[0]["bed_only_particle_steps_per_s"] = bed["particle_steps_per_s"]
-        results[0]["ratio_vs_bed_only"] = results[0]["particle_steps_per_s"] / bed["particle_steps_per_s"]
     if args.anchor == "liggghts":
         if args.scene == "gripper-4000":
             ap.error("--anchor liggghts compares the bed-only scenes; use --vs-bed for gripper-4000")
@@ -207,7 +239,9 @@ def main(argv=None) -> None:
         if not args.json:
             extra = f"  ×{r['ratio_vs_liggghts']:.2f} LIGGGHTS ({r['liggghts_particle_steps_per_s']:.3g})" if "ratio_vs_liggghts" in r else ""
             eff = f"  eff {r['efficiency_vs_1_env']:.2f}" if "efficiency_vs_1_env" in r else ""
-            eff += f"  ×{r['ratio_vs_bed_only']:.2f} of bed-only" if "ratio_vs_bed_only" in r else ""
+            if "ratio_vs_bed_only" in r:
+                rr = r["ratio_rounds"]
+                eff += f"  ×{r['ratio_vs_bed_only']:.2f} of bed-only (median of {len(rr)} rounds, {min(rr):.2f}–{max(rr):.2f})"
             print(f"{r['scene']} envs={r['num_envs']} threads={r['threads']} {r['arch']}: "
                   f"{r['particle_steps_per_s']:.3g} particle-steps/s{eff}{extra} | top {r['bed_top_m']:.4f} m, "
                   f"phi {r['solid_fraction']:.3f}, KE {r['kinetic_energy_j']:.2g} J, escaped {r['escaped']}")
