@@ -6,7 +6,10 @@
 - ``curve``: running success rate over the last ``--window`` training episodes (default 1000, the
   paper's) against env steps, read from each run directory's ``episodes.csv``; several runs (seeds)
   of one preset are drawn as their mean ± std on a common env-step grid; the tabletop → granular
-  switch of a curriculum run is marked with a vertical line.
+  switch of a curriculum run is marked with a vertical line. A curriculum run in two commands (a
+  tabletop run, then ``train --preset geotact --init-from`` its checkpoint) is drawn whole with
+  ``--pretrained TABLETOP_RUN_DIR``: that run's episodes up to the checkpoint come first and the
+  fine-tuning run's env steps continue its count.
 - ``noise``: average success against the force-noise half-width, one line per ``evaluate
   --noise-sweep --json`` result.
 """
@@ -21,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_episodes", "running_success", "plot_curve", "plot_noise"]
+__all__ = ["read_episodes", "running_success", "prepend_pretraining", "plot_curve", "plot_noise"]
 
 
 def read_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:
@@ -45,14 +48,32 @@ def running_success(success: np.ndarray, window: int) -> np.ndarray:
     return (c[idx] - c[lo]) / (idx - lo)
 
 
-def plot_curve(run_dirs: list[str], out: str, window: int = 1000, label: str | None = None) -> dict:
-    """Training curve of runs (seeds) of one preset; returns the plotted summary."""
+def prepend_pretraining(run: dict[str, np.ndarray], pre: dict[str, np.ndarray],
+                        upto_env_steps: int | None = None) -> dict[str, np.ndarray]:
+    """``run``'s episodes after ``pre``'s (those up to ``upto_env_steps``, default all), its env steps
+    counted on from there; the pre-training episodes keep their phase (``tabletop``)."""
+    keep = np.ones(len(pre["env_steps"]), bool) if upto_env_steps is None else pre["env_steps"] <= upto_env_steps
+    offset = int(pre["env_steps"][keep][-1]) if keep.any() else 0
+    return {"phase": np.concatenate([pre["phase"][keep], run["phase"]]),
+            "env_steps": np.concatenate([pre["env_steps"][keep], run["env_steps"] + offset]),
+            "success": np.concatenate([pre["success"][keep], run["success"]]),
+            "length": np.concatenate([pre["length"][keep], run["length"]])}
+
+
+def plot_curve(run_dirs: list[str], out: str, window: int = 1000, label: str | None = None,
+               pretrained: str | None = None, pretrained_env_steps: int | None = None) -> dict:
+    """Training curve of runs (seeds) of one preset; returns the plotted summary. ``pretrained``: the
+    tabletop run the runs were fine-tuned from (``--init-from``), drawn before them (its episodes up to
+    ``pretrained_env_steps``, default all)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     runs = [read_episodes(d) for d in run_dirs]
+    if pretrained is not None:
+        pre = read_episodes(pretrained)
+        runs = [prepend_pretraining(r, pre, pretrained_env_steps) for r in runs]
     runs = [r for r in runs if len(r["success"])]
     if not runs:
         raise ValueError("no finished episodes in the given run directories")
@@ -104,6 +125,9 @@ def main(argv=None) -> int:
     c.add_argument("--window", type=int, default=1000)
     c.add_argument("--label", default=None)
     c.add_argument("--out", default="training_curve.png")
+    c.add_argument("--pretrained", default=None, help="the tabletop run the runs were fine-tuned from (--init-from)")
+    c.add_argument("--pretrained-env-steps", type=int, default=None,
+                   help="env steps of the checkpoint fine-tuned from (default: the whole pre-training run)")
     n = sub.add_parser("noise", help="success against force noise (evaluate --noise-sweep JSONs)")
     n.add_argument("results", nargs="+")
     n.add_argument("--out", default="noise_robustness.png")
@@ -112,7 +136,8 @@ def main(argv=None) -> int:
         if args.what == "curve":
             if args.window < 1:
                 raise ValueError(f"--window = {args.window} is out of range: allowed >= 1")
-            summary = plot_curve(args.run_dirs, args.out, args.window, args.label)
+            summary = plot_curve(args.run_dirs, args.out, args.window, args.label, args.pretrained,
+                                 args.pretrained_env_steps)
             print(json.dumps(summary))
         else:
             plot_noise(args.results, args.out)

@@ -180,6 +180,28 @@ def test_running_success_and_training_curve_plot(tmp_path):
     assert plots_main(["curve", str(tmp_path / "missing")]) == 2
 
 
+def test_pretraining_comes_first_and_fine_tuning_counts_on(tmp_path):
+    """A curriculum run in two commands (tabletop run, then --init-from its checkpoint) is drawn as
+    one: the pre-training episodes up to the checkpoint, then the fine-tuning's with its env steps
+    offset, and the switch marked where the phases meet."""
+    from geodem_rl.plots import plot_curve, prepend_pretraining, read_episodes
+
+    def write(d, rows):
+        d.mkdir()
+        (d / "episodes.csv").write_text("phase,env_steps,success,length\n" + "".join(f"{p},{n},{s},3\n" for p, n, s in rows))
+
+    write(tmp_path / "tab", [("tabletop", 10, 0), ("tabletop", 20, 1), ("tabletop", 35, 1), ("tabletop", 50, 0)])
+    write(tmp_path / "ft", [("granular", 4, 0), ("granular", 9, 1)])
+    joined = prepend_pretraining(read_episodes(tmp_path / "ft"), read_episodes(tmp_path / "tab"), upto_env_steps=35)
+    assert joined["env_steps"].tolist() == [10, 20, 35, 39, 44]
+    assert joined["phase"].tolist() == ["tabletop"] * 3 + ["granular"] * 2
+    assert joined["success"].tolist() == [0, 1, 1, 0, 1]
+    summary = plot_curve([str(tmp_path / "ft")], str(tmp_path / "c.png"), window=2, pretrained=str(tmp_path / "tab"),
+                         pretrained_env_steps=35)
+    assert summary["switch_env_steps"] == 35 and summary["env_steps"] == 44
+    assert summary["final_mean"] == 0.5
+
+
 def test_mirror_swaps_the_fingers_like_the_reflected_scene():
     """The mirror image of a reading equals what the reflected world (y → −y about the gripper's
     line, yaw → −yaw) reads: finger frames of a real scene, a contact point and force on the left
