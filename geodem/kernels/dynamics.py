@@ -11,6 +11,7 @@ import taichi as ti
 from ..contact import clear_history, hertz_mindlin
 from .gripper import BEAD_PUSH_SCALE, finger_contact, finger_near
 from .guards import flag_rebuild, report_guard
+from .planes import plane_gap
 from .rigid import clump_forces, clump_world
 
 __all__ = ["advance_bead", "advance_clump", "ERR_SPEED", "ERR_OVERLAP"]
@@ -66,8 +67,7 @@ def advance_bead(st: ti.template(), e, i, par, record):
             else:
                 clear_history(st.bc_shear, e, i, k)
     for p in ti.static(range(len(st.planes))):
-        normal = ti.Vector(st.planes[p][0])  # inward unit normal
-        gap = xi.dot(normal) - st.planes[p][1]
+        normal, gap = plane_gap(st, p, xi)
         if gap < r:
             n = -normal
             delta = r - gap

@@ -14,6 +14,7 @@ import taichi as ti
 
 from .gripper import finger_centre, finger_near
 from .guards import report_guard
+from .planes import plane_gap
 from .rigid import clump_world
 
 __all__ = ["CELL_REACH", "cell_coords", "build_grid_env", "build_list_bead", "build_list_clump", "ERR_LIST_OVERFLOW", "ERR_SLOT_OVERFLOW"]
@@ -195,7 +196,8 @@ def build_list_clump(st: ti.template(), e, s, par):
         rc = st.clump_radius
         active = cnt > 0
         for pl in ti.static(range(len(st.planes))):
-            if p.dot(ti.Vector(st.planes[pl][0])) - st.planes[pl][1] < rc + st.skin:
+            _, gap = plane_gap(st, pl, p)
+            if gap < rc + st.skin:
                 active = True
         if ti.static(st.has_gripper):
             for fi in ti.static(range(2)):

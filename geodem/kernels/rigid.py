@@ -12,6 +12,7 @@ import taichi as ti
 from ..contact import clear_history, hertz_mindlin
 from .gripper import finger_contact, finger_near
 from .guards import flag_rebuild
+from .planes import plane_gap
 
 __all__ = ["quat_rotate", "quat_rotate_inv", "quat_mul", "update_clump_sphere", "clump_world", "clump_forces", "integrate_object"]
 
@@ -91,8 +92,7 @@ def clump_forces(st: ti.template(), e, s, par, record):
         else:
             clear_history(st.cl_shear, e, s, k)
     for pl in ti.static(range(len(st.planes))):
-        normal = ti.Vector(st.planes[pl][0])
-        gap = p.dot(normal) - st.planes[pl][1]
+        normal, gap = plane_gap(st, pl, p)
         if gap < rc:
             n = -normal
             delta = rc - gap
