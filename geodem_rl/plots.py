@@ -52,12 +52,13 @@ def prepend_pretraining(run: dict[str, np.ndarray], pre: dict[str, np.ndarray],
                         upto_env_steps: int | None = None) -> dict[str, np.ndarray]:
     """``run``'s episodes after ``pre``'s (those up to ``upto_env_steps``, default all), its env steps
     counted on from there; the pre-training episodes keep their phase (``tabletop``)."""
-    keep = np.ones(len(pre["env_steps"]), bool) if upto_env_steps is None else pre["env_steps"] <= upto_env_steps
-    offset = int(pre["env_steps"][keep][-1]) if keep.any() else 0
-    return {"phase": np.concatenate([pre["phase"][keep], run["phase"]]),
-            "env_steps": np.concatenate([pre["env_steps"][keep], run["env_steps"] + offset]),
-            "success": np.concatenate([pre["success"][keep], run["success"]]),
-            "length": np.concatenate([pre["length"][keep], run["length"]])}
+    if upto_env_steps is None:
+        keep = np.ones(len(pre["env_steps"]), bool)
+        offset = int(pre["env_steps"][-1]) if len(pre["env_steps"]) else 0
+    else:  # the fine-tuning started at the checkpoint's count, not at its last finished episode's
+        keep = pre["env_steps"] <= upto_env_steps
+        offset = int(upto_env_steps)
+    return {k: np.concatenate([pre[k][keep], run[k] + offset if k == "env_steps" else run[k]]) for k in pre}
 
 
 def plot_curve(run_dirs: list[str], out: str, window: int = 1000, label: str | None = None,
