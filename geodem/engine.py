@@ -160,6 +160,7 @@ class BeadEngine:
         self.item_cell = ti.field(ti.i32, shape=(E, n_items))
         self.cell_start = ti.field(ti.i32, shape=(E, self.n_cells + 1))
         self.cell_fill = ti.field(ti.i32, shape=(E, self.n_cells))
+        self.cell_bead_end = ti.field(ti.i32, shape=(E, self.n_cells))  # end of cell c's beads in cell_items
         self.cell_items = ti.field(ti.i32, shape=(E, n_items))
         if self.has_object:
             self._alloc_object(E, N, S, Kc, n_planes)

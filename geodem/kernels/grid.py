@@ -2,7 +2,8 @@
 
 Items of env e are its beads (0 … N−1) and the spheres of its object's clump (N … N+S−1). The grid
 of an env is rebuilt by one thread in item order, so the items of a cell are always in ascending
-order and every list comes out in the same order whatever the thread count. A bead has two lists:
+order (a cell's beads before its clump spheres, ``cell_bead_end`` marking where they end) and every
+list comes out in the same order whatever the thread count. A bead has two lists:
 ``nbr`` keeps every bead within 2r + skin, ``bc_nbr`` every clump sphere within r + r_c + skin (kept
 apart so that the bead–bead list, read by every bead every substep, stays ``sim.max_neighbors``
 wide; most beads have no clump sphere near). A clump sphere's list keeps the beads within
@@ -68,21 +69,30 @@ def build_grid_env(st: ti.template(), e, par):
         if ti.static(st.has_gripper):
             for fi in ti.static(range(2)):
                 st.gr_fc_ref[e, fi] = finger_centre(st, e, fi)
-    for c in range(st.n_cells + 1):
-        st.cell_start[e, c] = 0
-    for j in range(n):
-        cx, cy, cz = cell_coords(st, _item_pos(st, e, j, par))
-        c = (cz * st.ncell_y + cy) * st.ncell_x + cx
-        st.item_cell[e, j] = c
-        st.cell_start[e, c + 1] += 1
-    for c in range(st.n_cells):
-        st.cell_start[e, c + 1] += st.cell_start[e, c]
-    for c in range(st.n_cells):
-        st.cell_fill[e, c] = st.cell_start[e, c]
-    for j in range(n):
-        c = st.item_cell[e, j]
-        st.cell_items[e, st.cell_fill[e, c]] = j
-        st.cell_fill[e, c] += 1
+    # Without beads (the tabletop) no list has anything to find: no grid. Otherwise a counting sort.
+    if ti.static(st.n_beads > 0):
+        for c in range(st.n_cells + 1):
+            st.cell_start[e, c] = 0
+        for j in range(n):
+            cx, cy, cz = cell_coords(st, _item_pos(st, e, j, par))
+            c = (cz * st.ncell_y + cy) * st.ncell_x + cx
+            st.item_cell[e, j] = c
+            st.cell_start[e, c + 1] += 1
+        for c in range(st.n_cells):
+            st.cell_start[e, c + 1] += st.cell_start[e, c]
+        for c in range(st.n_cells):
+            st.cell_fill[e, c] = st.cell_start[e, c]
+        for j in range(st.n_beads):
+            c = st.item_cell[e, j]
+            st.cell_items[e, st.cell_fill[e, c]] = j
+            st.cell_fill[e, c] += 1
+        if ti.static(st.has_object):
+            for c in range(st.n_cells):
+                st.cell_bead_end[e, c] = st.cell_fill[e, c]
+            for j in range(st.n_beads, n):
+                c = st.item_cell[e, j]
+                st.cell_items[e, st.cell_fill[e, c]] = j
+                st.cell_fill[e, c] += 1
 
 
 @ti.func
@@ -98,11 +108,24 @@ def _gather(st: ti.template(), e, self_j, pos, par, row, for_clump: ti.template(
     cnt = 0
     cnt_c = 0
     cut2 = st.list_cut2_bc if ti.static(for_clump) else st.list_cut2
-    for dz in ti.static(range(-CELL_REACH, CELL_REACH + 1)):
+    for dz in ti.static(range(-CELL_REACH, CELL_REACH + 1) if st.n_beads > 0 else range(0)):
         for dy in ti.static(range(-CELL_REACH, CELL_REACH + 1)):
             zz = cz + dz
             yy = cy + dy
-            if 0 <= zz < st.ncell_z and 0 <= yy < st.ncell_y:
+            if ti.static(for_clump):
+                # a clump sphere lists beads only: each cell's beads, not the clump spheres after them
+                # (a cell by the object holds many of its spheres)
+                if 0 <= zz < st.ncell_z and 0 <= yy < st.ncell_y:
+                    base = (zz * st.ncell_y + yy) * st.ncell_x
+                    for c in range(base + x_lo, base + x_hi + 1):
+                        for s in range(st.cell_start[e, c], st.cell_bead_end[e, c]):
+                            j = st.cell_items[e, s]
+                            d = st.x[par, e, j] - pos
+                            if d.dot(d) < cut2:
+                                if cnt < st.max_nbr_clump:
+                                    st.cl_nbr[e, row, cnt] = j
+                                cnt += 1
+            elif 0 <= zz < st.ncell_z and 0 <= yy < st.ncell_y:
                 base = (zz * st.ncell_y + yy) * st.ncell_x
                 for s in range(st.cell_start[e, base + x_lo], st.cell_start[e, base + x_hi + 1]):
                     j = st.cell_items[e, s]
@@ -110,15 +133,11 @@ def _gather(st: ti.template(), e, self_j, pos, par, row, for_clump: ti.template(
                         if j != self_j:
                             d = st.x[par, e, j] - pos
                             if d.dot(d) < cut2:
-                                if ti.static(for_clump):
-                                    if cnt < st.max_nbr_clump:
-                                        st.cl_nbr[e, row, cnt] = j
-                                else:
-                                    if cnt < st.max_nbr:
-                                        st.nbr[e, row, cnt] = j
+                                if cnt < st.max_nbr:
+                                    st.nbr[e, row, cnt] = j
                                 cnt += 1
                     else:
-                        if ti.static(st.has_object and not for_clump):
+                        if ti.static(st.has_object):
                             d = st.cl_pos[e, j - st.n_beads] - pos
                             if d.dot(d) < st.list_cut2_bc:
                                 if cnt_c < st.max_bc:
