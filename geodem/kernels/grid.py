@@ -82,17 +82,20 @@ def build_grid_env(st: ti.template(), e, par):
             st.cell_start[e, c + 1] += st.cell_start[e, c]
         for c in range(st.n_cells):
             st.cell_fill[e, c] = st.cell_start[e, c]
-        for j in range(st.n_beads):
-            c = st.item_cell[e, j]
-            st.cell_items[e, st.cell_fill[e, c]] = j
-            st.cell_fill[e, c] += 1
+        _fill_cells(st, e, 0, st.n_beads)
         if ti.static(st.has_object):
             for c in range(st.n_cells):
                 st.cell_bead_end[e, c] = st.cell_fill[e, c]
-            for j in range(st.n_beads, n):
-                c = st.item_cell[e, j]
-                st.cell_items[e, st.cell_fill[e, c]] = j
-                st.cell_fill[e, c] += 1
+            _fill_cells(st, e, st.n_beads, n)
+
+
+@ti.func
+def _fill_cells(st: ti.template(), e, lo, hi):
+    """Append items lo … hi − 1 of env e to their cells, in item order."""
+    for j in range(lo, hi):
+        c = st.item_cell[e, j]
+        st.cell_items[e, st.cell_fill[e, c]] = j
+        st.cell_fill[e, c] += 1
 
 
 @ti.func
@@ -108,6 +111,7 @@ def _gather(st: ti.template(), e, self_j, pos, par, row, for_clump: ti.template(
     cnt = 0
     cnt_c = 0
     cut2 = st.list_cut2_bc if ti.static(for_clump) else st.list_cut2
+    # without beads there is no grid (build_grid_env) and nothing to find
     for dz in ti.static(range(-CELL_REACH, CELL_REACH + 1) if st.n_beads > 0 else range(0)):
         for dy in ti.static(range(-CELL_REACH, CELL_REACH + 1)):
             zz = cz + dz
