@@ -161,7 +161,7 @@ def scene_config(cfg: TaskConfig) -> SceneConfig:
         if cfg.mode == "granular":
             bed = BedConfig(count=cfg.beads, initial="settled", gripper_inserted=cfg.physics == "fast")
         else:
-            bed = BedConfig(count=0, initial="lattice")
+            bed = BedConfig(count=0, initial="lattice", walls=False)  # the paper's open-air tabletop
         base = SceneConfig(bead=beads, bed=bed, sim=sim, gripper=grip, pairs=TASK_PAIRS)
     bed = base.bed
     if cfg.mode == "granular":

@@ -14,7 +14,9 @@ vertical axis, G ∈ {0, 1}. G = 1 closes the gripper (until the force limit or 
 0.15 m and judges success (the object rose ≥ 8 cm and lies between the fingers); the episode ends.
 Every other action lasts at least the time of a 1 cm move (a no-op holds still for that long); a
 move that would put a finger centre closer than 5 mm to a wall is dropped (rotation first, then
-translation) — the workspace is the container.
+translation) — the workspace is the container. On the table (``tabletop``: the paper's open-air
+tabletop, no walls) it is the table, the container's footprint widened by ``TABLE_MARGIN_M`` on
+every side.
 
 Observation: :mod:`geodem_rl.sensing` (160 floats for h = 10), read at the last substep of each
 action step. Reward: α (1/(d_t + 0.1) − 1/(d_{t−1} + 0.1)) + β [success], d the planar distance
@@ -43,6 +45,7 @@ __all__ = ["RetrievalEnv", "ACTION_NVEC"]
 ACTION_NVEC = (3, 3, 3, 2)
 _WALL_MARGIN_M = 0.005
 _LIFT_CHUNKS = 6  # the lift is checked for a dropped object this often
+TABLE_MARGIN_M = 0.15  # the table reaches this far beyond the container's footprint (no walls), m
 
 
 class RetrievalEnv(VecEnv):
@@ -64,7 +67,12 @@ class RetrievalEnv(VecEnv):
         self._g = g
         self._dt = self.scene.dt
         self._unit_substeps = int(math.ceil(cfg.step_m / g.travel_speed_m_s / self._dt - 1e-9))
-        self._box = (self.scene.config.bed.container_x_m, self.scene.config.bed.container_y_m)
+        bed = self.scene.config.bed
+        self._box = (bed.container_x_m, bed.container_y_m)
+        # The workspace (x, y bounds, m): the container where it has walls, else the wider table
+        margin = 0.0 if bed.walls else TABLE_MARGIN_M
+        self._lo = np.array([-margin, -margin])
+        self._hi = np.array([bed.container_x_m + margin, bed.container_y_m + margin])
         self._reseed(cfg.seed)
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
         self.history = History(self.num_envs, cfg.history)
@@ -180,10 +188,9 @@ class RetrievalEnv(VecEnv):
         return np.stack([pos[:2] + 0.5 * opening * ey, pos[:2] - 0.5 * opening * ey])
 
     def _inside(self, pos, yaw, opening) -> bool:
-        lo = self._g.finger_radius_m + _WALL_MARGIN_M
+        m = self._g.finger_radius_m + _WALL_MARGIN_M
         xy = self._finger_xy(pos, yaw, opening)
-        return bool((xy[:, 0] >= lo).all() and (xy[:, 0] <= self._box[0] - lo).all()
-                    and (xy[:, 1] >= lo).all() and (xy[:, 1] <= self._box[1] - lo).all())
+        return bool((xy >= self._lo + m).all() and (xy <= self._hi - m).all())
 
     def _apply_moves(self, ids: np.ndarray, steps: np.ndarray) -> None:
         """Command each env's move (steps (n, 4) signed units) and run them, each env for at least
@@ -288,11 +295,11 @@ class RetrievalEnv(VecEnv):
                     break
 
     def _placement_ok(self, e: int, gap_m: float = 0.003) -> bool:
-        """Whether env e's object clears both fingers (clump spheres vs capsules) and the walls by ``gap_m``."""
+        """Whether env e's object clears both fingers (clump spheres vs capsules) and the workspace's
+        edges by ``gap_m``."""
         centres, rc = self.scene.clump_spheres(e)
-        lo = rc + gap_m
-        if (centres[:, :2] < lo).any() or (centres[:, 0] > self._box[0] - lo).any() or \
-                (centres[:, 1] > self._box[1] - lo).any():
+        m = rc + gap_m
+        if (centres[:, :2] < self._lo + m).any() or (centres[:, :2] > self._hi - m).any():
             return False
         origins, axes = self.scene.finger_frames()
         for k in range(2):
