@@ -283,3 +283,25 @@ def test_a_tripped_guard_ends_only_that_episode(table):
     assert done.tolist() == [False, True, False]
     assert float(extras["episode"]["sim_errors"][0]) == 1.0 and float(extras["episode"]["success"][0]) == 0.0
     assert (table.episode_length_buf[[0, 2]] == lengths[[0, 2]] + 1).all()
+
+
+def test_the_table_has_no_walls_and_its_workspace_ends_at_the_tables_edge(table):
+    """On the table (the paper's open-air tabletop) a finger may pass where the container's wall
+    would be, up to TABLE_MARGIN_M beyond it; with walls (granular mode's container) the workspace
+    is the container."""
+    from dataclasses import replace
+    from geodem_rl.config import scene_config
+    from geodem_rl.env import TABLE_MARGIN_M
+    assert not table.scene.config.bed.walls
+    g = table._g
+    opening = g.max_opening_m
+    y_wall = table._box[1] - 0.5 * opening  # the left finger's centre on the container's wall
+    assert table._inside(np.array([0.1, y_wall, 0.015]), 0.0, opening)
+    m = g.finger_radius_m + 0.005
+    assert table._inside(np.array([0.1, y_wall + TABLE_MARGIN_M - m - 1e-4, 0.015]), 0.0, opening)
+    assert not table._inside(np.array([0.1, y_wall + TABLE_MARGIN_M - m + 1e-4, 0.015]), 0.0, opening)
+    cfg = TaskConfig(mode="tabletop", objects=("cube",), num_envs=1, seed=0)
+    base = scene_config(cfg)
+    boxed = RetrievalEnv(replace(cfg, scene=replace(base, bed=replace(base.bed, walls=True))), progress=False)
+    assert not boxed._inside(np.array([0.1, y_wall, 0.015]), 0.0, opening)
+    assert boxed._inside(np.array([0.1, y_wall - m - 1e-4, 0.015]), 0.0, opening)
