@@ -143,9 +143,12 @@ class Painter:
         self.radius = cfg.bed.bead_radius_m
         self.finger_radius, self.finger_length = cfg.gripper.finger_radius_m, cfg.gripper.finger_length_m
         self.container = np.array([cfg.bed.container_x_m, cfg.bed.container_y_m, cfg.bed.container_height_m])
-        # quantisation box: the container with room above it for what is lifted out
-        self.box_lo = np.array([-0.05, -0.05, -0.05])
-        self.box_hi = self.container + np.array([0.05, 0.05, 0.25])
+        # quantisation box: the container with room above it for what is lifted out (without walls,
+        # as on the task's table, room around it for what leaves the footprint)
+        self.walls = bool(cfg.bed.walls)
+        side = 0.05 if self.walls else 0.25
+        self.box_lo = np.array([-side, -side, -0.05])
+        self.box_hi = self.container + np.array([side, side, 0.25])
         x = scene.bead_positions()[self.env]
         n = len(x)
         self.subset = None
@@ -219,7 +222,7 @@ class Painter:
         return target, target + float(need.max()) * u
 
     def draw_static(self, vis) -> None:
-        """Background, camera, floor, container edges, fingers and force arrows."""
+        """Background, camera, floor, container edges (where it has walls), fingers and force arrows."""
         mg = _geometry()
         vis["/Axes"].set_property("visible", False)
         vis["/Grid"].set_property("visible", False)
@@ -234,14 +237,16 @@ class Painter:
         cam.set_property("position", [float(rel[0]), float(rel[2]), float(-rel[1])])
         cam.set_property("fov", _FOV_DEG)
         cx, cy = self.container[:2]
-        vis["geodem/floor"].set_object(mg.Box([cx, cy, 0.004]), mg.MeshLambertMaterial(color=_COLORS["floor"]))
+        fx, fy = (cx, cy) if self.walls else self.box_hi[:2] - self.box_lo[:2]  # a table: the floor reaches further
+        vis["geodem/floor"].set_object(mg.Box([fx, fy, 0.004]), mg.MeshLambertMaterial(color=_COLORS["floor"]))
         vis["geodem/floor"].set_transform(matrix(translation=(0.5 * cx, 0.5 * cy, -0.002)))
-        h = max(self.bed_top, 0.05)
-        c = np.array([[0, 0], [cx, 0], [cx, cy], [0, cy]], dtype=np.float64)
-        segs = [np.r_[c[i], z] for i in range(4) for z in (0.0, h)]  # verticals
-        segs += [np.r_[p, z] for z in (0.0, h) for i in range(4) for p in (c[i], c[(i + 1) % 4])]  # rims
-        vis["geodem/container"].set_object(mg.LineSegments(mg.PointsGeometry(np.array(segs, np.float32).T),
-                                                           mg.LineBasicMaterial(color=_COLORS["edges"])))
+        if self.walls:
+            h = max(self.bed_top, 0.05)
+            c = np.array([[0, 0], [cx, 0], [cx, cy], [0, cy]], dtype=np.float64)
+            segs = [np.r_[c[i], z] for i in range(4) for z in (0.0, h)]  # verticals
+            segs += [np.r_[p, z] for z in (0.0, h) for i in range(4) for p in (c[i], c[(i + 1) % 4])]  # rims
+            vis["geodem/container"].set_object(mg.LineSegments(mg.PointsGeometry(np.array(segs, np.float32).T),
+                                                               mg.LineBasicMaterial(color=_COLORS["edges"])))
         if self.has_gripper:
             capsule = _trimesh_geometry(_capsule(self.finger_radius, self.finger_length))
             for k in range(2):
