@@ -291,13 +291,13 @@ def test_the_table_has_no_walls_and_its_workspace_ends_at_the_tables_edge(table)
     is the container."""
     from dataclasses import replace
     from geodem_rl.config import scene_config
-    from geodem_rl.env import TABLE_MARGIN_M
+    from geodem_rl.env import _WALL_MARGIN_M, TABLE_MARGIN_M
     assert not table.scene.config.bed.walls
     g = table._g
     opening = g.max_opening_m
-    y_wall = table._box[1] - 0.5 * opening  # the left finger's centre on the container's wall
+    y_wall = table._box[1] - 0.5 * opening  # gripper y that puts the left finger's centre on the container's wall
     assert table._inside(np.array([0.1, y_wall, 0.015]), 0.0, opening)
-    m = g.finger_radius_m + 0.005
+    m = g.finger_radius_m + _WALL_MARGIN_M
     assert table._inside(np.array([0.1, y_wall + TABLE_MARGIN_M - m - 1e-4, 0.015]), 0.0, opening)
     assert not table._inside(np.array([0.1, y_wall + TABLE_MARGIN_M - m + 1e-4, 0.015]), 0.0, opening)
     cfg = TaskConfig(mode="tabletop", objects=("cube",), num_envs=1, seed=0)
