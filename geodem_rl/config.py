@@ -71,6 +71,8 @@ class TaskConfig:
     reward_alpha / reward_beta: the reward's distance gain and success bonus.
     beds_per_object: settled beds banked per object (granular); the bank cycles the two sides.
     max_redraws: approach misses allowed in a row before a reset is declared impossible.
+    privileged_critic: append the true state (:data:`geodem_rl.sensing.PRIVILEGED`) to the critic's
+    observation (an asymmetric actor-critic; the policy's observation is unchanged).
     """
 
     mode: str = "tabletop"
@@ -91,6 +93,7 @@ class TaskConfig:
     step_rad: float = math.radians(15.0)
     beds_per_object: int = 8
     max_redraws: int = 20
+    privileged_critic: bool = False
     layout: EpisodeLayout = field(default_factory=EpisodeLayout)
     scene: SceneConfig | None = None
 
@@ -118,6 +121,7 @@ def validate_task(cfg: TaskConfig) -> TaskConfig:
     for name in ("location_noise_m", "force_noise_n", "reward_alpha", "reward_beta"):
         v = getattr(cfg, name)
         check(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, name, v, "a finite number >= 0")
+    check(isinstance(cfg.privileged_critic, bool), "privileged_critic", cfg.privileged_critic, "True or False")
     t = cfg.force_threshold_n
     check(t is None or (isinstance(t, (int, float)) and math.isfinite(t) and t > 0), "force_threshold_n", t,
           "None (calibrated) or a finite number > 0 (N)")

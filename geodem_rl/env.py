@@ -19,7 +19,7 @@ tabletop, no walls) it is the table, the container's footprint widened by ``TABL
 every side.
 
 Observation: :mod:`geodem_rl.sensing` (160 floats for h = 10), read at the last substep of each
-action step. Reward: α (1/(d_t + 0.1) − 1/(d_{t−1} + 0.1)) + β [success], d the planar distance
+action step; the critic's copy ends with the privileged state where ``privileged_critic`` is set. Reward: α (1/(d_t + 0.1) − 1/(d_{t−1} + 0.1)) + β [success], d the planar distance
 between the gripper centre and the object's centre of mass (d_{−1}: at the end of the approach).
 Finished envs (grasp or 100 steps; ``extras["time_outs"]`` marks the latter) reset themselves.
 """
@@ -38,7 +38,7 @@ from geodem.errors import ConfigError, SimulationError
 from geodem.layout import make_layout
 
 from .config import TaskConfig, build_scene, validate_task
-from .sensing import History, filter_contacts, make_entry
+from .sensing import PRIVILEGED, History, filter_contacts, make_entry
 
 __all__ = ["RetrievalEnv", "ACTION_NVEC"]
 
@@ -94,7 +94,28 @@ class RetrievalEnv(VecEnv):
 
     def get_observations(self) -> TensorDict:
         obs = self.history.flat()
-        return TensorDict({"policy": obs, "critic": obs.clone()}, batch_size=[self.num_envs])
+        critic = torch.cat([obs, self.privileged_state()], dim=1) if self.cfg.privileged_critic else obs.clone()
+        return TensorDict({"policy": obs, "critic": critic}, batch_size=[self.num_envs])
+
+    def privileged_state(self) -> torch.Tensor:
+        """The true state of every env, (E, len(PRIVILEGED)) (layout: :mod:`geodem_rl.sensing`)."""
+        from geodem.shapes import quat_rotate
+
+        sc = self.scene
+        ob, gs = sc.object_state(), sc.gripper_state()
+        rc = sc.config.objects.sphere_radius_m
+        out = np.zeros((self.num_envs, len(PRIVILEGED)))
+        for e in range(self.num_envs):
+            c, s = math.cos(float(gs["yaw"][e])), math.sin(float(gs["yaw"][e]))
+            to_gripper = np.array([[c, s], [-s, c]])  # world (x, y) → gripper (forward, towards finger 0)
+            rel = ob["x"][e, :2].astype(np.float64) - gs["pos"][e, :2]
+            pts = (quat_rotate(ob["q"][e], sc._clumps[sc.object_names[e]])[:, :2] + rel) @ to_gripper.T
+            out[e, 0:2] = to_gripper @ rel
+            out[e, 2] = ob["x"][e, 2]
+            out[e, 3:5] = to_gripper @ ob["v"][e, :2]
+            out[e, 5:9] = (pts[:, 1].min() - rc, pts[:, 1].max() + rc, pts[:, 0].min() - rc, pts[:, 0].max() + rc)
+            out[e, 9] = 0.5 * float(gs["opening"][e]) - self._g.finger_radius_m
+        return torch.from_numpy(out).float()
 
     def reset(self) -> TensorDict:
         """Start a new episode in every env; returns the observations."""

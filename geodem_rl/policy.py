@@ -21,6 +21,8 @@ import torch.nn as nn
 from rsl_rl.models import MLPModel
 from rsl_rl.modules.distribution import Distribution
 
+from .sensing import ENTRY, PRIVILEGED
+
 NVEC = (3, 3, 3, 2)
 HIDDEN_DIMS = (256, 256, 256, 256)  # + the output layer = 5 linear layers
 GRASP_PROB = 0.1  # initial probability of G = 1 per step (an untrained policy pushes ~10 steps first)
@@ -170,11 +172,25 @@ _ENTRY_MIRROR = (list(range(6, 12)) + list(range(0, 6)) + [12, 13, 14, 15],  # s
                  [1.0, -1.0, 1.0] * 4 + [1.0, -1.0, -1.0, 1.0])  # sign: finger-frame y, then dy and dθ
 
 
+# The privileged state (geodem_rl.sensing.PRIVILEGED) in the mirrored world: v → −v, so the extent
+# across the fingers (v_min, v_max) becomes (−v_max, −v_min); u, z, the gap are unchanged.
+_PRIVILEGED_MIRROR = ([0, 1, 2, 3, 4, 6, 5, 7, 8, 9], [1.0, -1.0, 1.0, 1.0, -1.0, -1.0, -1.0, 1.0, 1.0, 1.0])
+
+
 def mirror_observations(obs: torch.Tensor) -> torch.Tensor:
-    """Mirrored observations (B, h·16) (layout: :mod:`geodem_rl.sensing`)."""
+    """Mirrored observations (B, h·16), or a privileged critic's (B, h·16 + len(PRIVILEGED))
+    (layout: :mod:`geodem_rl.sensing`)."""
+    n_priv = len(PRIVILEGED) if obs.shape[1] % ENTRY == len(PRIVILEGED) else 0
+    if obs.shape[1] % ENTRY != n_priv:
+        raise ValueError(f"observations have {obs.shape[1]} columns: allowed h·{ENTRY} (+ {len(PRIVILEGED)} privileged)")
     src, sign = _ENTRY_MIRROR
-    entries = obs.reshape(obs.shape[0], -1, 16)
-    return (entries[..., src] * torch.tensor(sign, dtype=obs.dtype)).reshape(obs.shape)
+    width = obs.shape[1] - n_priv
+    entries = obs[:, :width].reshape(obs.shape[0], -1, ENTRY)
+    out = (entries[..., src] * torch.tensor(sign, dtype=obs.dtype)).reshape(obs.shape[0], width)
+    if n_priv:
+        p_src, p_sign = _PRIVILEGED_MIRROR
+        out = torch.cat([out, obs[:, width:][:, p_src] * torch.tensor(p_sign, dtype=obs.dtype)], dim=1)
+    return out
 
 
 def mirror_actions(actions: torch.Tensor) -> torch.Tensor:

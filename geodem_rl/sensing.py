@@ -9,15 +9,22 @@ the action that led to this reading as signed steps (dx, dy, dθ ∈ {−1, 0, 1
 observation is the last h entries, newest first: ``obs[:, k*16:(k+1)*16]`` is the entry of k steps ago
 (h = 10 by default: "the last 10 steps" reading of the paper), 160 floats in all; entries before the
 episode's first are zeros.
+
+The critic may also see the true state (``TaskConfig.privileged_critic``; the policy never does):
+``PRIVILEGED`` floats appended to its copy of the observation, in the gripper frame (x forward, y
+towards finger 0): the object's centre of mass (u, v) and height z (m), its planar velocity (m/s),
+the extent of its clump across the fingers (v_min, v_max) and along x (u_min, u_max) (m, sphere
+radius included), and half the clear gap between the fingers (m).
 """
 
 from __future__ import annotations
 
 import torch
 
-__all__ = ["ENTRY", "filter_contacts", "make_entry", "History"]
+__all__ = ["ENTRY", "PRIVILEGED", "filter_contacts", "make_entry", "History"]
 
 ENTRY = 16
+PRIVILEGED = ("u", "v", "z", "vel_u", "vel_v", "v_min", "v_max", "u_min", "u_max", "half_gap")
 
 
 def filter_contacts(point: torch.Tensor, force: torch.Tensor, net: torch.Tensor, threshold_n: float,

@@ -60,10 +60,13 @@ PPO_DEFAULTS = {
     # every mini-batch also trains on its mirror image (geodem_rl.policy.mirror_augment): the object
     # lies ahead of the left or the right finger, and without it PPO learns one side first
     "mirror_augmentation": True,
+    # the critic also sees the true state (geodem_rl.sensing.PRIVILEGED: where the object is, how
+    # it lies between the fingers); the policy still sees touch only. Off: the paper's symmetric reading
+    "privileged_critic": False,
 }
 _RUNNER_KEYS = ("num_steps_per_env", "save_interval")
 _MODEL_KEYS = ("obs_normalization",)
-_OWN_KEYS = ("mirror_augmentation",)
+_OWN_KEYS = ("mirror_augmentation", "privileged_critic")
 
 PRESETS = ("geotact-tabletop", "geotact-granular", "geotact")
 
@@ -186,12 +189,12 @@ def _runner_class():
     return GeoRunner
 
 
-def _make_env(phase: Phase, args, seed: int):
+def _make_env(phase: Phase, args, seed: int, privileged_critic: bool = False):
     from .config import TaskConfig, parse_objects
     from .env import RetrievalEnv
 
     cfg = TaskConfig(mode=phase.name, objects=parse_objects(args.objects), num_envs=phase.num_envs, seed=seed,
-                     physics=args.physics, beads=args.beads)
+                     physics=args.physics, beads=args.beads, privileged_critic=privileged_critic)
     return RetrievalEnv(cfg, progress=True)
 
 
@@ -203,7 +206,7 @@ def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: di
 
     torch.manual_seed(seed)
     np.random.seed(seed)
-    env = _make_env(phase, args, seed)
+    env = _make_env(phase, args, seed, bool(ppo.get("privileged_critic")))
     log.attach(env, phase.name)
     cfg = train_cfg(ppo)
     runner = _runner_class()(env, copy.deepcopy(cfg), log_dir=str(run_dir / phase.name), device="cpu")

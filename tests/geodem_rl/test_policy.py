@@ -132,6 +132,15 @@ def test_resume_continues_iterations_optimizer_and_episode_log(tmp_path):
                  "--run-dir", str(run)]) == 2
 
 
+def test_a_privileged_critic_trains_and_its_policy_still_reads_touch_only(tmp_path):
+    run = _train(tmp_path, "privileged_critic=true", iterations=1, steps=3)
+    saved = torch.load(run / "tabletop" / "model_0.pt", weights_only=False)
+    assert saved["critic_state_dict"]["mlp.0.weight"].shape == (256, 170)  # 160 touch + 10 privileged
+    assert saved["actor_state_dict"]["mlp.0.weight"].shape == (256, 160)
+    policy = load_policy(str(run / "tabletop" / "model_0.pt"))
+    assert policy(torch.zeros(3, 160)).shape == (3, 4)
+
+
 def test_trained_checkpoint_drives_evaluate_and_the_gym_view(tmp_path):
     import gymnasium as gym
 

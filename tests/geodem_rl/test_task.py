@@ -98,6 +98,40 @@ def test_vecenv_contract_and_first_observation(table):
     assert table.total_misses == 0
 
 
+def test_a_privileged_critic_sees_where_the_object_lies_in_the_gripper_frame():
+    """The critic's copy of the observation ends with the true state in the gripper frame (x
+    forward, y towards finger 0); the policy's is unchanged. Gripper turned 90° (forward = world
+    +y, finger 0 towards world −x); the state of the scene reflected about the gripper's start line
+    is the mirror image of the state (geodem_rl.policy.mirror_observations)."""
+    from geodem_rl.policy import mirror_observations
+    from geodem_rl.sensing import PRIVILEGED
+
+    env = RetrievalEnv(TaskConfig(mode="tabletop", objects=("cube",), num_envs=2, seed=0, privileged_critic=True),
+                       progress=False)
+    sc, g = env.scene, env.scene.config.gripper
+    y0, yaw = 0.2, 0.35
+    sc.set_gripper([0], (0.15, y0 + 0.01, 0.015), yaw=math.pi / 2, opening=0.1)
+    sc.set_object([0], "cube", (0.15 - 0.03, y0 + 0.01 + 0.05, 0.03), velocity=(0.0, 0.2, 0.0))
+    obs = env.get_observations()
+    assert obs["policy"].shape == (2, 160) and obs["critic"].shape == (2, 160 + len(PRIVILEGED))
+    assert torch.equal(obs["critic"][:, :160], obs["policy"])
+    priv = dict(zip(PRIVILEGED, obs["critic"][0, 160:].tolist()))
+    local, rc = sc._clumps["cube"], sc.config.objects.sphere_radius_m
+    assert priv["u"] == pytest.approx(0.05, abs=1e-6) and priv["v"] == pytest.approx(0.03, abs=1e-6)
+    assert priv["z"] == pytest.approx(0.03, abs=1e-6) and priv["vel_u"] == pytest.approx(0.2, abs=1e-6)
+    assert priv["v_min"] == pytest.approx(0.03 - local[:, 0].max() - rc, abs=1e-6)  # v runs along world −x
+    assert priv["u_max"] == pytest.approx(0.05 + local[:, 1].max() + rc, abs=1e-6)
+    assert priv["half_gap"] == pytest.approx(0.05 - g.finger_radius_m, abs=1e-6)
+    # env 0 at yaw, env 1 its reflection about y = y0 (the cube at rest is its own mirror image)
+    sc.set_gripper([0], (0.15, y0 + 0.01, 0.015), yaw=yaw, opening=0.1)
+    sc.set_gripper([1], (0.15, y0 - 0.01, 0.015), yaw=-yaw, opening=0.1)
+    sc.set_object([0], "cube", (0.2, y0 + 0.04, 0.03), velocity=(0.01, 0.03, 0.0))
+    sc.set_object([1], "cube", (0.2, y0 - 0.04, 0.03), velocity=(0.01, -0.03, 0.0))
+    crit = env.get_observations()["critic"]
+    assert torch.allclose(mirror_observations(crit[:1])[:, 160:], crit[1:, 160:], atol=1e-5)
+    assert torch.equal(mirror_observations(mirror_observations(crit)), crit)
+
+
 def test_bad_actions_are_rejected(table):
     for bad, field in (([[3.0, 1, 1, 0]] * 3, "dx"), ([[1.0, 1, 1, 2]] * 3, "G"), ([[1.0, 0.5, 1, 0]] * 3, "dy"),
                        ([[float("nan"), 1, 1, 0]] * 3, "NaN")):
