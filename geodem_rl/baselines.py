@@ -25,7 +25,7 @@ import torch
 
 from .sensing import ENTRY
 
-__all__ = ["A2G", "make_baseline"]
+__all__ = ["A2G", "Oracle", "make_baseline"]
 
 
 class A2G:
@@ -122,10 +122,140 @@ class A2G:
         return torch.from_numpy(out).float()
 
 
-def make_baseline(name: str, env) -> A2G:
-    """``a2g`` or ``a2g-push`` for a :class:`~geodem_rl.env.RetrievalEnv`."""
+class Oracle:
+    """A privileged scripted policy: the ceiling of planning on the task as simulated, not a
+    method of the paper. It reads the object's true clump (the policy's observation is ignored),
+    plans once per episode and then executes, re-reading the object only between its stages (and
+    waiting, a step at a time, until it moves slower than ``settled_m_s``, at most ``max_wait``
+    steps per episode):
+
+    1. the turn: the smallest (multiples of the task's dθ, up to ±90°) after which the object's
+       extent across the closing axis leaves ``margin_m`` on each side of the open fingers (the
+       narrowest if none does); before turning it backs off until no clump sphere lies within the
+       fingers' swept circle;
+    2. centring: it backs off until the object lies wholly ahead of the finger line, then moves
+       across until the slice of the object that the fingers close on (at its centre, ± a finger
+       radius) is centred between them;
+    3. it advances until the object's centre lies on the finger line, then grasps.
+
+    Each move goes to a target position by the task's 1 cm steps (per world axis, as the action
+    space allows). ``env``: a :class:`~geodem_rl.env.RetrievalEnv`."""
+
+    PLAN, BACK_TURN, TURN, BACK_CENTRE, ACROSS, FORWARD = range(6)
+
+    def __init__(self, env, margin_m: float = 0.005, settled_m_s: float = 0.01, max_wait: int = 30):
+        self.env = env
+        self.settled_m_s, self.max_wait = settled_m_s, max_wait
+        self.waited = np.zeros(env.num_envs, dtype=np.int64)
+        g = env.scene.config.gripper
+        self.half_opening, self.rf = 0.5 * g.max_opening_m, g.finger_radius_m
+        self.rc = env.scene.config.objects.sphere_radius_m
+        self.step_m, self.step_rad = env.cfg.step_m, env.cfg.step_rad
+        self.margin = margin_m
+        self.turns = np.arange(-int(round(0.5 * math.pi / self.step_rad)), int(round(0.5 * math.pi / self.step_rad)) + 1)
+        self.stage = np.zeros(env.num_envs, dtype=np.int64)
+        self.target = np.zeros((env.num_envs, 2))  # world position of the current move, m
+        self.turn_left = np.zeros(env.num_envs, dtype=np.int64)
+        self.across = np.zeros(env.num_envs)  # planned move across the closing axis, m
+
+    def reset(self, done) -> None:
+        """Start over in the envs where ``done`` (bool (E,)) is true."""
+        d = np.asarray(torch.as_tensor(done).cpu(), dtype=bool)
+        self.stage[d], self.waited[d] = self.PLAN, 0
+
+    def _turn(self, pts: np.ndarray) -> int:
+        """Turn steps (signed) after which the clump (gripper frame, (n, 2) m) fits between the
+        open fingers."""
+        free = 2.0 * (self.half_opening - self.rf - self.margin)
+        widths = []
+        for k in self.turns:  # turning the gripper by +a turns the object by −a in its frame
+            a = -k * self.step_rad
+            v = math.sin(a) * pts[:, 0] + math.cos(a) * pts[:, 1]
+            widths.append(v.max() - v.min() + 2.0 * self.rc)
+        widths = np.array(widths)
+        fits = widths <= free
+        if fits.any():
+            return int(self.turns[fits][np.argmin(np.abs(self.turns[fits]))])
+        return int(self.turns[np.argmin(widths)])
+
+    def _back_off(self, clear) -> float:
+        """The smallest whole number of steps (as a distance, m) to back off for which ``clear(d)``
+        holds (d: how far the object then lies further ahead, m); at most 30."""
+        for k in range(31):
+            if clear(k * self.step_m):
+                return k * self.step_m
+        return 30 * self.step_m
+
+    def _next_stage(self, e: int, pos: np.ndarray, yaw: float, centre: np.ndarray, pts: np.ndarray) -> None:
+        """Plan env e's stage after the one that just ended (state read now)."""
+        fwd, left = np.array([math.cos(yaw), math.sin(yaw)]), np.array([-math.sin(yaw), math.cos(yaw)])
+        st = self.stage[e]
+        if st == self.PLAN:
+            self.turn_left[e] = self._turn(pts)
+            if self.turn_left[e]:
+                reach = self.half_opening + self.rf + self.rc + self.margin  # the fingers' swept circle
+                d = self._back_off(lambda d: np.hypot(pts[:, 0] + d, pts[:, 1]).min() > reach)
+                self.stage[e], self.target[e] = self.BACK_TURN, pos - d * fwd
+                return
+            st = self.TURN
+        if st in (self.BACK_TURN, self.TURN):
+            if self.turn_left[e]:
+                self.stage[e] = self.TURN
+                return
+            band = np.abs(pts[:, 0] - centre[0]) <= self.rf + self.rc  # what the fingers close on
+            v_mid = 0.5 * (pts[band, 1].min() + pts[band, 1].max()) if band.any() else centre[1]
+            self.across[e] = v_mid
+            d = 0.0
+            if abs(v_mid) > 0.5 * self.step_m:
+                d = self._back_off(lambda d: pts[:, 0].min() + d - self.rc > self.rf + self.margin)
+            self.stage[e], self.target[e] = self.BACK_CENTRE, pos - d * fwd
+            return
+        if st == self.BACK_CENTRE:
+            self.stage[e], self.target[e] = self.ACROSS, pos + self.across[e] * left
+            return
+        if st == self.ACROSS:
+            self.stage[e], self.target[e] = self.FORWARD, pos + centre[0] * fwd
+            return
+        self.stage[e] = -1  # FORWARD done: grasp
+
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        """Actions (E, 4) as class indices (floats); ``obs`` is not read."""
+        env = self.env
+        ob, gs = env.scene.object_state(), env.scene.gripper_state()
+        out = np.zeros((env.num_envs, 4))
+        half = 0.5 * self.step_m
+        for e in range(env.num_envs):
+            pos, yaw = gs["pos"][e, :2].astype(np.float64), float(gs["yaw"][e])
+            for _ in range(6):  # stages that end at once (nothing to move) hand on in the same step
+                if self.stage[e] == self.TURN and self.turn_left[e]:
+                    step = int(np.sign(self.turn_left[e]))
+                    self.turn_left[e] -= step
+                    out[e] = (1, 1, step + 1, 0)
+                    break
+                err = self.target[e] - pos
+                move = np.where(np.abs(err) > half, np.sign(err), 0.0)
+                if self.stage[e] not in (self.PLAN, self.TURN) and move.any():
+                    out[e] = (move[0] + 1, move[1] + 1, 1, 0)
+                    break
+                if self.stage[e] == -1:
+                    out[e] = (1, 1, 1, 1)
+                    break
+                centre, vel, pts = env.object_in_gripper_frame(e, ob, gs)
+                if np.linalg.norm(vel) > self.settled_m_s and self.waited[e] < self.max_wait:
+                    self.waited[e] += 1  # plan on an object at rest: wait a step
+                    out[e] = (1, 1, 1, 0)
+                    break
+                self._next_stage(e, pos, yaw, centre, pts)
+            else:
+                out[e] = (1, 1, 1, 1)
+        return torch.from_numpy(out).float()
+
+def make_baseline(name: str, env) -> A2G | Oracle:
+    """``a2g``, ``a2g-push`` or ``oracle`` for a :class:`~geodem_rl.env.RetrievalEnv`."""
     if name == "a2g":
         return A2G.for_env(env, push_contacts=1)
     if name == "a2g-push":
         return A2G.for_env(env, push_contacts=5)
-    raise ValueError(f"method = {name!r} is out of range: allowed a2g or a2g-push")
+    if name == "oracle":
+        return Oracle(env)
+    raise ValueError(f"method = {name!r} is out of range: allowed a2g, a2g-push or oracle")

@@ -97,22 +97,32 @@ class RetrievalEnv(VecEnv):
         critic = torch.cat([obs, self.privileged_state()], dim=1) if self.cfg.privileged_critic else obs.clone()
         return TensorDict({"policy": obs, "critic": critic}, batch_size=[self.num_envs])
 
-    def privileged_state(self) -> torch.Tensor:
-        """The true state of every env, (E, len(PRIVILEGED)) (layout: :mod:`geodem_rl.sensing`)."""
+    def object_in_gripper_frame(self, e: int, ob: dict | None = None, gs: dict | None = None
+                                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Env ``e``'s object in its gripper's frame (x forward, y towards finger 0, origin at the
+        gripper centre), planar: its centre (2,) m, its velocity (2,) m/s and its clump sphere
+        centres (n, 2) m (privileged: the policy never sees these). ``ob``, ``gs``: the scene's
+        object and gripper states, if already read."""
         from geodem.shapes import quat_rotate
 
+        sc = self.scene
+        ob = sc.object_state() if ob is None else ob
+        gs = sc.gripper_state() if gs is None else gs
+        c, s = math.cos(float(gs["yaw"][e])), math.sin(float(gs["yaw"][e]))
+        to_gripper = np.array([[c, s], [-s, c]])  # world (x, y) → gripper (forward, towards finger 0)
+        rel = ob["x"][e, :2].astype(np.float64) - gs["pos"][e, :2]
+        pts = (quat_rotate(ob["q"][e], sc._clumps[sc.object_names[e]])[:, :2] + rel) @ to_gripper.T
+        return to_gripper @ rel, to_gripper @ ob["v"][e, :2], pts
+
+    def privileged_state(self) -> torch.Tensor:
+        """The true state of every env, (E, len(PRIVILEGED)) (layout: :mod:`geodem_rl.sensing`)."""
         sc = self.scene
         ob, gs = sc.object_state(), sc.gripper_state()
         rc = sc.config.objects.sphere_radius_m
         out = np.zeros((self.num_envs, len(PRIVILEGED)))
         for e in range(self.num_envs):
-            c, s = math.cos(float(gs["yaw"][e])), math.sin(float(gs["yaw"][e]))
-            to_gripper = np.array([[c, s], [-s, c]])  # world (x, y) → gripper (forward, towards finger 0)
-            rel = ob["x"][e, :2].astype(np.float64) - gs["pos"][e, :2]
-            pts = (quat_rotate(ob["q"][e], sc._clumps[sc.object_names[e]])[:, :2] + rel) @ to_gripper.T
-            out[e, 0:2] = to_gripper @ rel
+            out[e, 0:2], out[e, 3:5], pts = self.object_in_gripper_frame(e, ob, gs)
             out[e, 2] = ob["x"][e, 2]
-            out[e, 3:5] = to_gripper @ ob["v"][e, :2]
             out[e, 5:9] = (pts[:, 1].min() - rc, pts[:, 1].max() + rc, pts[:, 0].min() - rc, pts[:, 0].max() + rc)
             out[e, 9] = 0.5 * float(gs["opening"][e]) - self._g.finger_radius_m
         return torch.from_numpy(out).float()

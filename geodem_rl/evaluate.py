@@ -118,7 +118,7 @@ def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = No
 def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float | None = None, physics: str = "fast",
              seed: int = 0, num_envs: int = 8, checkpoint: str | None = None, noise_levels=None, beads: int = 4000,
              progress: bool = True, watch: Watch | None = None, on_object=None, resume: dict | None = None) -> dict:
-    """Evaluate ``method`` (a2g, a2g-push, checkpoint) per object; returns the JSON-ready dict
+    """Evaluate ``method`` (a2g, a2g-push, oracle, checkpoint) per object; returns the JSON-ready dict
     ``{"method", "mode", "physics", "trials_per_object", "per_object", "average", ...}`` and, with
     ``noise_levels``, ``"noise_sweep": [{"force_noise_n", "average", "per_object"}…]`` (the table
     itself is at the first level). ``on_object(partial)`` is called after each object but the last
@@ -252,7 +252,7 @@ def _write_json(path: str, result: dict) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Success-rate table of a method on the retrieval task.")
-    ap.add_argument("--method", choices=["a2g", "a2g-push", "checkpoint"], default="a2g")
+    ap.add_argument("--method", choices=["a2g", "a2g-push", "oracle", "checkpoint"], default="a2g")
     ap.add_argument("--checkpoint", help="a trained policy (model_<iter>.pt) for --method checkpoint")
     ap.add_argument("--mode", choices=["tabletop", "granular"], default="tabletop")
     ap.add_argument("--objects", default="train", help="train, unseen, all or NAME[,NAME...]")

@@ -11,7 +11,7 @@ import torch
 
 import geodem_rl  # noqa: F401  (registers geodem/Retrieval-v0)
 from geodem.errors import ConfigError
-from geodem_rl.baselines import A2G
+from geodem_rl.baselines import A2G, Oracle
 from geodem_rl.config import TaskConfig, parse_objects
 from geodem_rl.env import RetrievalEnv
 from geodem_rl.sensing import ENTRY, History, filter_contacts, make_entry
@@ -258,6 +258,32 @@ def test_a2g_rotates_towards_the_contact_force_then_grasps():
     obs[0, 0:6] = torch.tensor([0.0, -0.014, 0.10, 0.0, 4.0, 0.0])
     assert [push(obs)[0].tolist() for _ in range(4)] == [[2, 1, 1, 0]] * 4  # pushes forward first
     assert push(obs)[0, 2] != 1  # fifth consecutive contact: starts aligning
+
+
+def test_the_oracle_picks_the_smallest_turn_after_which_the_object_fits_between_the_fingers(table):
+    """A 0.16 m × 0.04 m bar lying across the closing axis, 0.1 m ahead: the open fingers leave
+    0.143 − 2·0.014 − 2·0.005 = 0.105 m; turned by 60° the bar still spans 0.115 m across, by 75°
+    0.080 m, so the oracle turns 5 steps of 15°. A 0.05 m cube needs no turn; a 0.16 m × 0.13 m slab
+    never fits, and the narrowest turn (90°: 0.13 m) is taken."""
+    pol = Oracle(table)
+    rc = pol.rc
+
+    def box(length_v, width_u):
+        u = np.linspace(0.1 - width_u / 2 + rc, 0.1 + width_u / 2 - rc, 5)
+        v = np.linspace(-length_v / 2 + rc, length_v / 2 - rc, 17)
+        return np.stack(np.meshgrid(u, v), -1).reshape(-1, 2)
+
+    assert abs(pol._turn(box(0.16, 0.04))) == 5
+    assert pol._turn(box(0.05, 0.05)) == 0
+    assert abs(pol._turn(box(0.16, 0.13))) == 6
+
+
+def test_the_oracle_retrieves_the_cube_on_the_table():
+    """The privileged planner (``--method oracle``) backs off, centres the cube and grasps it."""
+    from geodem_rl.evaluate import evaluate
+
+    res = evaluate("oracle", "tabletop", "cube", trials=3, num_envs=3, progress=False)
+    assert res["per_object"]["cube"] >= 2 / 3
 
 
 def test_evaluate_cli_writes_json_and_markdown(tmp_path):
