@@ -142,6 +142,8 @@ class Oracle:
     space allows). ``env``: a :class:`~geodem_rl.env.RetrievalEnv`."""
 
     PLAN, BACK_TURN, TURN, BACK_CENTRE, ACROSS, FORWARD = range(6)
+    GRASP = -1
+    MAX_BACK_OFF_STEPS = 30
 
     def __init__(self, env, margin_m: float = 0.005, settled_m_s: float = 0.01, max_wait: int = 30):
         self.env = env
@@ -152,7 +154,8 @@ class Oracle:
         self.rc = env.scene.config.objects.sphere_radius_m
         self.step_m, self.step_rad = env.cfg.step_m, env.cfg.step_rad
         self.margin = margin_m
-        self.turns = np.arange(-int(round(0.5 * math.pi / self.step_rad)), int(round(0.5 * math.pi / self.step_rad)) + 1)
+        quarter = int(round(0.5 * math.pi / self.step_rad))  # turn steps in 90°
+        self.turns = np.arange(-quarter, quarter + 1)
         self.stage = np.zeros(env.num_envs, dtype=np.int64)
         self.target = np.zeros((env.num_envs, 2))  # world position of the current move, m
         self.turn_left = np.zeros(env.num_envs, dtype=np.int64)
@@ -180,11 +183,11 @@ class Oracle:
 
     def _back_off(self, clear) -> float:
         """The smallest whole number of steps (as a distance, m) to back off for which ``clear(d)``
-        holds (d: how far the object then lies further ahead, m); at most 30."""
-        for k in range(31):
+        holds (d: how far the object then lies further ahead, m); at most ``MAX_BACK_OFF_STEPS``."""
+        for k in range(self.MAX_BACK_OFF_STEPS):
             if clear(k * self.step_m):
                 return k * self.step_m
-        return 30 * self.step_m
+        return self.MAX_BACK_OFF_STEPS * self.step_m
 
     def _next_stage(self, e: int, pos: np.ndarray, yaw: float, centre: np.ndarray, pts: np.ndarray) -> None:
         """Plan env e's stage after the one that just ended (state read now)."""
@@ -216,7 +219,7 @@ class Oracle:
         if st == self.ACROSS:
             self.stage[e], self.target[e] = self.FORWARD, pos + centre[0] * fwd
             return
-        self.stage[e] = -1  # FORWARD done: grasp
+        self.stage[e] = self.GRASP  # FORWARD done
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         """Actions (E, 4) as class indices (floats); ``obs`` is not read."""
@@ -237,7 +240,7 @@ class Oracle:
                 if self.stage[e] not in (self.PLAN, self.TURN) and move.any():
                     out[e] = (move[0] + 1, move[1] + 1, 1, 0)
                     break
-                if self.stage[e] == -1:
+                if self.stage[e] == self.GRASP:
                     out[e] = (1, 1, 1, 1)
                     break
                 centre, vel, pts = env.object_in_gripper_frame(e, ob, gs)
@@ -249,6 +252,7 @@ class Oracle:
             else:
                 out[e] = (1, 1, 1, 1)
         return torch.from_numpy(out).float()
+
 
 def make_baseline(name: str, env) -> A2G | Oracle:
     """``a2g``, ``a2g-push`` or ``oracle`` for a :class:`~geodem_rl.env.RetrievalEnv`."""
