@@ -117,7 +117,7 @@ def fit(actor: ArctanMLPModel, obs: torch.Tensor, actions: torch.Tensor, epochs:
             opt.zero_grad()
             loss.backward()
             opt.step()
-            total += float(loss) * len(idx)
+            total += float(loss.detach()) * len(idx)
         loss_v = total / n
     pred = torch.cat([_argmax(actor, obs[i:i + 4096]) for i in range(0, n, 4096)])
     acc = (pred == actions).float().mean(0).tolist()
