@@ -9,7 +9,8 @@
   switch of a curriculum run is marked with a vertical line. A curriculum run in two commands (a
   tabletop run, then ``train --preset geotact --init-from`` its checkpoint) is drawn whole with
   ``--pretrained TABLETOP_RUN_DIR``: that run's episodes up to the checkpoint come first and the
-  fine-tuning run's env steps continue its count.
+  fine-tuning run's env steps continue its count. ``--versus RUN_DIR …`` draws runs of another
+  setting beside them (``--versus-label``).
 - ``noise``: average success against the force-noise half-width, one line per ``evaluate
   --noise-sweep --json`` result.
 """
@@ -61,11 +62,21 @@ def prepend_pretraining(run: dict[str, np.ndarray], pre: dict[str, np.ndarray],
     return {k: np.concatenate([pre[k][keep], run[k] + offset if k == "env_steps" else run[k]]) for k in pre}
 
 
+def _mean_curve(runs: list[dict[str, np.ndarray]], window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Env-step grid (to the shortest run's end) and the runs' mean and std of the running success."""
+    end = min(int(r["env_steps"][-1]) for r in runs)
+    grid = np.linspace(0, end, 200)
+    curves = np.stack([np.interp(grid, r["env_steps"], running_success(r["success"], window)) for r in runs])
+    return grid, curves.mean(0), curves.std(0)
+
+
 def plot_curve(run_dirs: list[str], out: str, window: int = 1000, label: str | None = None,
-               pretrained: str | None = None, pretrained_env_steps: int | None = None) -> dict:
+               pretrained: str | None = None, pretrained_env_steps: int | None = None,
+               versus: list[str] | None = None, versus_label: str | None = None) -> dict:
     """Training curve of runs (seeds) of one preset; returns the plotted summary. ``pretrained``: the
     tabletop run the runs were fine-tuned from (``--init-from``), drawn before them (its episodes up to
-    ``pretrained_env_steps``, default all)."""
+    ``pretrained_env_steps``, default all). ``versus``: runs of another setting, drawn as a second
+    mean ± std on the same axes (for comparisons at equal env steps)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -78,13 +89,18 @@ def plot_curve(run_dirs: list[str], out: str, window: int = 1000, label: str | N
     runs = [r for r in runs if len(r["success"])]
     if not runs:
         raise ValueError("no finished episodes in the given run directories")
-    end = min(int(r["env_steps"][-1]) for r in runs)
-    grid = np.linspace(0, end, 200)
-    curves = np.stack([np.interp(grid, r["env_steps"], running_success(r["success"], window)) for r in runs])
-    mean, std = curves.mean(0), curves.std(0)
+    grid, mean, std = _mean_curve(runs, window)
+    end = grid[-1]
     fig, ax = plt.subplots(figsize=(6, 3.8))
     ax.plot(grid, mean, label=label or f"{len(runs)} run(s)")
     ax.fill_between(grid, mean - std, mean + std, alpha=0.25)
+    other = [r for r in (read_episodes(d) for d in versus or []) if len(r["success"])]
+    if versus and not other:
+        raise ValueError("no finished episodes in the --versus run directories")
+    if other:
+        g2, m2, s2 = _mean_curve(other, window)
+        ax.plot(g2, m2, label=versus_label or f"{len(other)} other run(s)")
+        ax.fill_between(g2, m2 - s2, m2 + s2, alpha=0.25)
     switches = []
     for r in runs:
         gran = np.nonzero(r["phase"] == "granular")[0]
@@ -129,6 +145,8 @@ def main(argv=None) -> int:
     c.add_argument("--pretrained", default=None, help="the tabletop run the runs were fine-tuned from (--init-from)")
     c.add_argument("--pretrained-env-steps", type=int, default=None,
                    help="env steps of the checkpoint fine-tuned from (default: the whole pre-training run)")
+    c.add_argument("--versus", nargs="+", default=None, help="runs of another setting, drawn beside them")
+    c.add_argument("--versus-label", default=None)
     n = sub.add_parser("noise", help="success against force noise (evaluate --noise-sweep JSONs)")
     n.add_argument("results", nargs="+")
     n.add_argument("--out", default="noise_robustness.png")
@@ -138,7 +156,7 @@ def main(argv=None) -> int:
             if args.window < 1:
                 raise ValueError(f"--window = {args.window} is out of range: allowed >= 1")
             summary = plot_curve(args.run_dirs, args.out, args.window, args.label, args.pretrained,
-                                 args.pretrained_env_steps)
+                                 args.pretrained_env_steps, args.versus, args.versus_label)
             print(json.dumps(summary))
         else:
             plot_noise(args.results, args.out)

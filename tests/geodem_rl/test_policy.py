@@ -187,6 +187,19 @@ def test_running_success_and_training_curve_plot(tmp_path):
     img = np.asarray(Image.open(out).convert("L"), dtype=float)
     assert img.std() > 10  # not a blank canvas
     assert plots_main(["curve", str(tmp_path / "missing")]) == 2
+    # a second setting beside the first: one more line of another colour than the first alone
+    both = tmp_path / "both.png"
+    assert plots_main(["curve", str(tmp_path / "s0"), "--versus", str(tmp_path / "s1"), "--versus-label", "other",
+                       "--window", "50", "--out", str(both)]) == 0
+    alone = tmp_path / "alone.png"
+    assert plots_main(["curve", str(tmp_path / "s0"), "--window", "50", "--out", str(alone)]) == 0
+
+    def orange(path):  # matplotlib's second colour, C1 (255, 127, 14)
+        rgb = np.asarray(Image.open(path).convert("RGB"), dtype=float)
+        return int((np.abs(rgb - [255, 127, 14]).sum(-1) < 60).sum())
+
+    assert orange(both) > orange(alone) + 200
+    assert plots_main(["curve", str(tmp_path / "s0"), "--versus", str(tmp_path / "missing")]) == 2
 
 
 def test_pretraining_comes_first_and_fine_tuning_counts_on(tmp_path):
