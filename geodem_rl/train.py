@@ -63,10 +63,14 @@ PPO_DEFAULTS = {
     # the critic also sees the true state (geodem_rl.sensing.PRIVILEGED: where the object is, how
     # it lies between the fingers); the policy still sees touch only. Off: the paper's symmetric reading
     "privileged_critic": False,
+    # iterations at the start of a phase in which only the critic learns (the actor is frozen): a
+    # fine-tuned actor (--init-from a distilled student) with an untrained critic is otherwise
+    # steered by noise advantages (geodem_rl.distill: its 0.50 success fell to 0.20 in 4 iterations)
+    "critic_warmup_iterations": 0,
 }
 _RUNNER_KEYS = ("num_steps_per_env", "save_interval")
 _MODEL_KEYS = ("obs_normalization",)
-_OWN_KEYS = ("mirror_augmentation", "privileged_critic")
+_OWN_KEYS = ("mirror_augmentation", "privileged_critic", "critic_warmup_iterations")
 
 PRESETS = ("geotact-tabletop", "geotact-granular", "geotact")
 
@@ -199,9 +203,11 @@ def _make_env(phase: Phase, args, seed: int, privileged_critic: bool = False):
 
 
 def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: dict, init_from: Path | None,
-              resume_from: Path | None, run_dir: Path, seed: int) -> None:
+              resume_from: Path | None, run_dir: Path, seed: int, phase_start: int | None = None) -> None:
     """Train one phase over iterations [first, end): from ``resume_from`` (weights, optimiser and
-    iteration of a killed run), or fine-tuning ``init_from`` (weights only), or from scratch."""
+    iteration of a killed run), or fine-tuning ``init_from`` (weights only), or from scratch. The
+    phase's first ``critic_warmup_iterations`` (counted from ``phase_start``, default ``first``)
+    train the critic only."""
     import torch
 
     torch.manual_seed(seed)
@@ -218,7 +224,16 @@ def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: di
     elif init_from is not None:
         runner.load(str(init_from), load_cfg={"actor": True, "critic": True, "optimizer": False, "iteration": False})
     runner.current_learning_iteration = first
-    runner.learn(end - first)
+    start = first if phase_start is None else phase_start
+    warm = max(0, min(end, start + int(ppo.get("critic_warmup_iterations") or 0)) - first)
+    if warm:
+        actor = runner.alg.get_policy()
+        actor.requires_grad_(False)  # KL stays 0, so the adaptive learning rate is left as it is
+        runner.learn(warm)
+        actor.requires_grad_(True)
+        runner.current_learning_iteration = first + warm
+    if end - first - warm > 0:
+        runner.learn(end - first - warm)
 
 
 def plan(args) -> list[Phase]:
@@ -268,7 +283,7 @@ def train(args) -> Path:
             if first < end:
                 print(f"phase {phase.name}: iterations {first}..{end - 1} with {phase.num_envs} envs")
                 run_phase(phase, first, end, args, log, ppo, None if resume_here else init_from, resume_here,
-                          run_dir, args.seed + 1000 * k)
+                          run_dir, args.seed + 1000 * k, phase_start=start)
                 log.flush()
             last = run_dir / phase.name / f"model_{end - 1}.pt"
         start, init_from = end, last
@@ -284,6 +299,8 @@ def _ppo_overrides(items) -> dict:
             raise ValueError(f"--ppo {item!r}: allowed KEY=VALUE with KEY in {sorted(PPO_DEFAULTS)}")
         kind = type(PPO_DEFAULTS[key])
         out[key] = (value.lower() in ("1", "true", "yes")) if kind is bool else kind(value)
+        if key == "critic_warmup_iterations" and out[key] < 0:
+            raise ValueError(f"--ppo {item!r} is out of range: allowed critic_warmup_iterations >= 0")
     return out
 
 

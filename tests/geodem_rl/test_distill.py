@@ -66,8 +66,20 @@ def test_distill_cli_writes_rounds_that_ppo_fine_tunes(tmp_path):
     assert [r["round"] for r in log] == [0, 1] and log[0]["beta"] == 1.0 and log[1]["beta"] == 0.5
     assert log[1]["samples"] == 2 * log[0]["samples"]  # everything gathered so far, in its mirror image too
     assert (run / "model_1.pt").is_file()
-    assert train_main(["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--iterations", "1",
+    # PPO fine-tuning, the critic alone for 2 iterations: the actor's layers stay the student's until then
+    assert train_main(["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--iterations", "3",
                        "--init-from", str(run / "model_1.pt"), "--run-dir", str(tmp_path / "ft"),
-                       "--ppo", "num_steps_per_env=3"]) == 0
+                       "--ppo", "num_steps_per_env=3", "save_interval=1", "critic_warmup_iterations=2"]) == 0
+
+    def weights(path, part):
+        return {k: v for k, v in torch.load(path, weights_only=False)[part].items() if k.startswith("mlp.")}
+
+    student, ft = weights(run / "model_1.pt", "actor_state_dict"), tmp_path / "ft" / "tabletop"
+    assert all(torch.equal(v, weights(ft / "model_1.pt", "actor_state_dict")[k]) for k, v in student.items())
+    assert not all(torch.equal(v, weights(ft / "model_2.pt", "actor_state_dict")[k]) for k, v in student.items())
+    critic = weights(run / "model_1.pt", "critic_state_dict")
+    assert not all(torch.equal(v, weights(ft / "model_1.pt", "critic_state_dict")[k]) for k, v in critic.items())
+    assert train_main(["--preset", "geotact-tabletop", "--objects", "cube", "--run-dir", str(tmp_path / "bad"),
+                       "--ppo", "critic_warmup_iterations=-1"]) == 2
     assert main(["--rounds", "0", "--run-dir", str(run)]) == 2
     assert main(["--beta", "1.5", "--run-dir", str(run)]) == 2
