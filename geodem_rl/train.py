@@ -63,9 +63,9 @@ PPO_DEFAULTS = {
     # the critic also sees the true state (geodem_rl.sensing.PRIVILEGED: where the object is, how
     # it lies between the fingers); the policy still sees touch only. Off: the paper's symmetric reading
     "privileged_critic": False,
-    # iterations at the start of a phase in which only the critic learns (the actor is frozen): a
-    # fine-tuned actor (--init-from a distilled student) with an untrained critic is otherwise
-    # steered by noise advantages (geodem_rl.distill: its 0.50 success fell to 0.20 in 4 iterations)
+    # iterations at the start of a phase in which only the critic learns (the actor is frozen): an
+    # actor worth keeping (--init-from a geodem_rl.distill student, whose critic is untrained) is
+    # otherwise first steered by the advantages of a critic that knows nothing yet
     "critic_warmup_iterations": 0,
 }
 _RUNNER_KEYS = ("num_steps_per_env", "save_interval")
