@@ -29,26 +29,21 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from .policy import NVEC, ArctanMLPModel, actor_cfg, critic_cfg, mirror_actions, mirror_observations
+from rsl_rl.modules import EmpiricalNormalization
+
+from .policy import (ArctanMLPModel, _Deterministic, actor_cfg, build_model, critic_cfg, mirror_actions,
+                     mirror_observations)
 
 __all__ = ["collect", "fit", "distill", "make_models", "save_checkpoint"]
 
 
 def make_models(obs_dim: int, critic_obs_dim: int | None = None) -> tuple[ArctanMLPModel, ArctanMLPModel]:
     """A fresh actor and critic built as :func:`geodem_rl.train.train_cfg` builds them."""
-    def build(cfg: dict, dim: int, group: str, out: int) -> ArctanMLPModel:
-        cfg = dict(cfg)
-        cfg.pop("class_name")
-        dummy = TensorDict({group: torch.zeros(1, dim)}, batch_size=[1])
-        return ArctanMLPModel(dummy, {"actor" if group == "policy" else "critic": [group]},
-                              "actor" if group == "policy" else "critic", out, **cfg)
-
-    return build(actor_cfg(), obs_dim, "policy", len(NVEC)), build(critic_cfg(), critic_obs_dim or obs_dim, "critic", 1)
+    return build_model(actor_cfg(), obs_dim), build_model(critic_cfg(), critic_obs_dim or obs_dim, "critic")
 
 
 def _argmax(actor: ArctanMLPModel, obs: torch.Tensor) -> torch.Tensor:
-    with torch.no_grad():
-        return actor.eval()(TensorDict({"policy": obs}, batch_size=[obs.shape[0]]))
+    return _Deterministic(actor)(obs)
 
 
 def collect(env, teacher, steps: int, student: ArctanMLPModel | None = None, beta: float = 1.0,
@@ -67,8 +62,8 @@ def collect(env, teacher, steps: int, student: ArctanMLPModel | None = None, bet
         if student is not None and beta < 1.0:
             own = torch.from_numpy(rng.random(env.num_envs) >= beta)
             act = torch.where(own[:, None], _argmax(student, obs), label)
-            deviated = (act != label).any(dim=1)
             stats["student_steps"] += int(own.sum())
+        deviated = (act != label).any(dim=1)
         xs.append(obs.clone())
         ys.append(label.clone())
         obs_td, _, done, extras = env.step(act)
@@ -76,9 +71,7 @@ def collect(env, teacher, steps: int, student: ArctanMLPModel | None = None, bet
         stats["episodes"] += int(done.sum())
         if "success" in extras:  # only in steps where an episode ended
             stats["successes"] += int(extras["success"].sum())
-        if student is not None and beta < 1.0:
-            teacher.reset(deviated & ~done)  # re-plan from the state the student left
-        teacher.reset(done)
+        teacher.reset(done | deviated)  # start over, or re-plan from the state the student left
         if progress is not None:
             progress.update(1)
     return torch.cat(xs), torch.cat(ys), stats
@@ -94,11 +87,7 @@ def fit(actor: ArctanMLPModel, obs: torch.Tensor, actions: torch.Tensor, epochs:
         actions = torch.cat([actions, mirror_actions(actions)])
     n = obs.shape[0]
     if actor.obs_normalization:  # fresh statistics of everything gathered so far
-        norm = actor.obs_normalizer
-        norm.count.zero_()
-        norm._mean.zero_()
-        norm._var.fill_(1.0)
-        norm._std.fill_(1.0)
+        actor.obs_normalizer = EmpiricalNormalization(actor.obs_dim)
         actor.train()
         for i in range(0, n, 4096):
             actor.update_normalization(TensorDict({"policy": obs[i:i + 4096]}, batch_size=[min(4096, n - i)]))

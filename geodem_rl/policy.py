@@ -28,7 +28,7 @@ HIDDEN_DIMS = (256, 256, 256, 256)  # + the output layer = 5 linear layers
 GRASP_PROB = 0.1  # initial probability of G = 1 per step (an untrained policy pushes ~10 steps first)
 
 __all__ = ["NVEC", "HIDDEN_DIMS", "MultiCategorical", "ArctanMLPModel", "Arctan", "actor_cfg", "critic_cfg",
-           "mirror_observations", "mirror_actions", "mirror_augment", "load_policy"]
+           "mirror_observations", "mirror_actions", "mirror_augment", "build_model", "load_policy"]
 
 
 class Arctan(nn.Module):
@@ -213,6 +213,18 @@ def mirror_augment(env=None, obs=None, actions=None):
     return obs, actions
 
 
+def build_model(cfg: dict, obs_dim: int, role: str = "actor") -> ArctanMLPModel:
+    """A fresh model from a :mod:`geodem_rl.train` model config (:func:`actor_cfg` / :func:`critic_cfg`)
+    for observations of ``obs_dim`` floats: ``actor`` outputs the action heads, ``critic`` the value."""
+    from tensordict import TensorDict
+
+    cfg = dict(cfg)
+    cfg.pop("class_name", None)
+    group = "policy" if role == "actor" else "critic"
+    dummy = TensorDict({group: torch.zeros(1, obs_dim)}, batch_size=[1])
+    return ArctanMLPModel(dummy, {role: [group]}, role, len(NVEC) if role == "actor" else 1, **cfg)
+
+
 class _Deterministic:
     """Arg-max actions of a trained actor: callable on observations (E, D) → actions (E, 4)."""
 
@@ -231,8 +243,6 @@ def load_policy(path: str, env=None) -> _Deterministic:
     """The deterministic policy of a checkpoint written by :mod:`geodem_rl.train` (``model_<iter>.pt``)."""
     from pathlib import Path
 
-    from tensordict import TensorDict
-
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"checkpoint {path} does not exist: allowed a model_<iter>.pt written by geodem_rl.train")
@@ -240,12 +250,9 @@ def load_policy(path: str, env=None) -> _Deterministic:
     infos = saved.get("infos") or {}
     if "actor_state_dict" not in saved or "obs_dim" not in infos:
         raise ValueError(f"checkpoint {path} is not a geodem_rl.train checkpoint (no actor state or obs_dim)")
-    cfg = dict(infos.get("actor_cfg") or actor_cfg())
-    cfg.pop("class_name", None)
     obs_dim = int(infos["obs_dim"])
     if env is not None and getattr(env, "num_obs", obs_dim) != obs_dim:
         raise ValueError(f"checkpoint {path} expects {obs_dim} observations; the env gives {env.num_obs}")
-    dummy = TensorDict({"policy": torch.zeros(1, obs_dim)}, batch_size=[1])
-    actor = ArctanMLPModel(dummy, {"actor": ["policy"]}, "actor", len(NVEC), **cfg)
+    actor = build_model(infos.get("actor_cfg") or actor_cfg(), obs_dim)
     actor.load_state_dict(saved["actor_state_dict"])
     return _Deterministic(actor, str(infos.get("preset") or "checkpoint"))

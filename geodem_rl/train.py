@@ -225,7 +225,7 @@ def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: di
         runner.load(str(init_from), load_cfg={"actor": True, "critic": True, "optimizer": False, "iteration": False})
     runner.current_learning_iteration = first
     start = first if phase_start is None else phase_start
-    warm = max(0, min(end, start + int(ppo.get("critic_warmup_iterations") or 0)) - first)
+    warm = max(0, min(end, start + int(ppo["critic_warmup_iterations"])) - first)
     if warm:
         actor = runner.alg.get_policy()
         actor.requires_grad_(False)  # KL stays 0, so the adaptive learning rate is left as it is
