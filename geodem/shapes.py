@@ -49,6 +49,7 @@ __all__ = [
     "get",
     "from_mesh",
     "resting_orientation",
+    "largest_face_orientation",
     "rest_height_m",
     "quat_to_matrix",
     "matrix_to_quat",
@@ -813,7 +814,27 @@ def resting_orientation(shape: RigidShape) -> np.ndarray:
     cand = np.nonzero(dist <= dist.min() + tol)[0]
     keys = np.round(normals[cand], 6)
     best = cand[np.lexsort((keys[:, 0], keys[:, 1], keys[:, 2]))[0]]
-    n = normals[best]
+    return _face_down(normals[best])
+
+
+def largest_face_orientation(shape: RigidShape) -> np.ndarray:
+    """Quaternion (w, x, y, z) that stands the shape on the largest flat face of its convex hull, as a
+    person sets an object down (a can on its end, a box on its broadest side). Ties go as in
+    :func:`resting_orientation`; a hull without a flat face of at least 5 % of its area (a ball)
+    falls back to :func:`resting_orientation`. The face is statically stable where the foot of the
+    perpendicular from the centre of mass lies in it (true for the convex shapes here)."""
+    hull = shape.mesh.convex_hull
+    area = np.asarray(hull.facets_area, dtype=np.float64)
+    if area.size == 0 or area.max() < 0.05 * hull.area:
+        return resting_orientation(shape)
+    cand = np.nonzero(area >= area.max() * (1.0 - 1e-6))[0]
+    keys = np.round(np.asarray(hull.facets_normal, dtype=np.float64)[cand], 6)
+    best = cand[np.lexsort((keys[:, 0], keys[:, 1], keys[:, 2]))[0]]
+    return _face_down(np.asarray(hull.facets_normal[best], dtype=np.float64))
+
+
+def _face_down(n: np.ndarray) -> np.ndarray:
+    """The shortest rotation taking the outward normal ``n`` (body frame) to world −z."""
     down = np.array([0.0, 0.0, -1.0])
     axis = np.cross(n, down)
     s, c = np.linalg.norm(axis), float(n @ down)

@@ -12,10 +12,10 @@ from dataclasses import dataclass, field, replace
 import geodem
 from geodem.config import BedConfig, GripperConfig, MaterialConfig, ObjectConfig, PairConfig, PairsConfig, SceneConfig, SimConfig
 from geodem.errors import ConfigError
-from geodem.layout import EpisodeLayout
+from geodem.layout import POSES, EpisodeLayout
 from geodem.shapes import ALL_OBJECTS, TRAIN_OBJECTS, UNSEEN_OBJECTS
 
-__all__ = ["TaskConfig", "PHYSICS_PRESETS", "MODES", "parse_objects", "scene_config", "PRESET_NOTES"]
+__all__ = ["add_scene_arguments", "TaskConfig", "PHYSICS_PRESETS", "MODES", "parse_objects", "scene_config", "PRESET_NOTES"]
 
 MODES = ("tabletop", "granular")
 PHYSICS_PRESETS = ("paper", "fast")
@@ -71,6 +71,12 @@ class TaskConfig:
     reward_alpha / reward_beta: the reward's distance gain and success bonus.
     beds_per_object: settled beds banked per object (granular); the bank cycles the two sides.
     max_redraws: approach misses allowed in a row before a reset is declared impossible.
+    object_rolling_friction: rolling resistance (cdt) of the object's contacts with the table or
+        container floor and walls, applied at the clump spheres' radius (0: PHYSICS.md's default;
+        0.1 resists a rolling ball like 0.1 × 5 mm / 30 mm ≈ 0.017 of its own radius). It sets the
+        preset scene's ``pairs.object_wall``; a given ``scene`` keeps its own pairs.
+    layout.pose: how the object is set down (``stable``: lowest centre of mass, PHYSICS.md's default;
+        ``largest-face``: on its largest flat face, so the tomato can stands on its end).
     privileged_critic: append the true state (:data:`geodem_rl.sensing.PRIVILEGED`) to the critic's
     observation (an asymmetric actor-critic; the policy's observation is unchanged).
     """
@@ -94,6 +100,7 @@ class TaskConfig:
     beds_per_object: int = 8
     max_redraws: int = 20
     privileged_critic: bool = False
+    object_rolling_friction: float = 0.0
     layout: EpisodeLayout = field(default_factory=EpisodeLayout)
     scene: SceneConfig | None = None
 
@@ -118,7 +125,8 @@ def validate_task(cfg: TaskConfig) -> TaskConfig:
                      ("max_redraws", 1), ("beads", 1)):
         v = getattr(cfg, name)
         check(isinstance(v, int) and not isinstance(v, bool) and v >= lo, name, v, f"an integer >= {lo}")
-    for name in ("location_noise_m", "force_noise_n", "reward_alpha", "reward_beta"):
+    check(cfg.layout.pose in POSES, "layout.pose", cfg.layout.pose, " or ".join(POSES))
+    for name in ("location_noise_m", "force_noise_n", "reward_alpha", "reward_beta", "object_rolling_friction"):
         v = getattr(cfg, name)
         check(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, name, v, "a finite number >= 0")
     check(isinstance(cfg.privileged_critic, bool), "privileged_critic", cfg.privileged_critic, "True or False")
@@ -166,7 +174,9 @@ def scene_config(cfg: TaskConfig) -> SceneConfig:
             bed = BedConfig(count=cfg.beads, initial="settled", gripper_inserted=cfg.physics == "fast")
         else:
             bed = BedConfig(count=0, initial="lattice", walls=False)  # the paper's open-air tabletop
-        base = SceneConfig(bead=beads, bed=bed, sim=sim, gripper=grip, pairs=TASK_PAIRS)
+        pairs = replace(TASK_PAIRS, object_wall=replace(TASK_PAIRS.object_wall,
+                                                        rolling_friction=float(cfg.object_rolling_friction)))
+        base = SceneConfig(bead=beads, bed=bed, sim=sim, gripper=grip, pairs=pairs)
     bed = base.bed
     if cfg.mode == "granular":
         bed = replace(bed, bank_size=cfg.beds_per_object * len(cfg.objects), initial="settled")
@@ -178,3 +188,18 @@ def scene_config(cfg: TaskConfig) -> SceneConfig:
 def build_scene(cfg: TaskConfig, progress: bool = True) -> geodem.Scene:
     geodem.init()
     return geodem.Scene(scene_config(cfg), progress=progress)
+
+
+def add_scene_arguments(ap) -> None:
+    """The CLIs' options of the scene beyond the physics preset (defaults: PHYSICS.md's)."""
+    ap.add_argument("--pose", choices=sorted(POSES), default=None,
+                    help="how objects are set down: stable (lowest centre of mass, default) or largest-face "
+                         "(the tomato can stands on its end)")
+    ap.add_argument("--object-rolling-friction", type=float, default=None, metavar="MU",
+                    help="rolling resistance of the object on the table/floor (cdt at the clump spheres; default 0)")
+
+
+def scene_options(args) -> dict:
+    """``pose`` and ``object_rolling_friction`` from :func:`add_scene_arguments`' options (None: the default)."""
+    return {"pose": args.pose or "stable",
+            "object_rolling_friction": 0.0 if args.object_rolling_friction is None else float(args.object_rolling_friction)}

@@ -117,15 +117,20 @@ def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = No
 
 def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float | None = None, physics: str = "fast",
              seed: int = 0, num_envs: int = 8, checkpoint: str | None = None, noise_levels=None, beads: int = 4000,
-             progress: bool = True, watch: Watch | None = None, on_object=None, resume: dict | None = None) -> dict:
+             progress: bool = True, watch: Watch | None = None, on_object=None, resume: dict | None = None,
+             pose: str = "stable", object_rolling_friction: float = 0.0) -> dict:
     """Evaluate ``method`` (a2g, a2g-push, oracle, checkpoint) per object; returns the JSON-ready dict
     ``{"method", "mode", "physics", "trials_per_object", "per_object", "average", ...}`` and, with
     ``noise_levels``, ``"noise_sweep": [{"force_noise_n", "average", "per_object"}…]`` (the table
     itself is at the first level). ``on_object(partial)`` is called after each object but the last
     with the result so far (``"complete": false``), so that a long run leaves its figures behind.
     ``resume``: such a partial result of the same settings; its objects are kept, not re-run (each
-    object's trials are seeded by its place in the list, so the rest come out as in one run)."""
+    object's trials are seeded by its place in the list, so the rest come out as in one run).
+    ``pose`` / ``object_rolling_friction``: the scene options of :class:`geodem_rl.config.TaskConfig`
+    (``layout.pose``, ``object_rolling_friction``)."""
     from tqdm.auto import tqdm
+
+    from geodem.layout import EpisodeLayout
 
     from .config import TaskConfig, parse_objects
     from .env import RetrievalEnv
@@ -138,12 +143,13 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     t0 = time.time()
     bar = tqdm(total=len(names) * trials * len(levels), desc=f"{method} {mode}", unit="ep", disable=not progress)
     label = method
+    scene = {"pose": pose, "object_rolling_friction": float(object_rolling_friction)}
 
     def result(complete: bool = True) -> dict:
         return dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
-                            complete), policy=label)
+                            complete), policy=label, **scene)
 
-    kept = _resumable(resume, method, mode, physics, trials, seed, levels, noise_levels is not None)
+    kept = _resumable(resume, method, mode, physics, trials, seed, levels, noise_levels is not None, scene)
     for k, name in enumerate(names):
         if all(name in p for p in kept):
             for j, p in enumerate(kept):
@@ -151,7 +157,8 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
             bar.update(trials * len(levels))
             continue
         cfg = TaskConfig(mode=mode, objects=(name,), num_envs=min(num_envs, trials), seed=seed + 1000 * k,
-                         physics=physics, beads=beads)
+                         physics=physics, beads=beads, layout=EpisodeLayout(pose=pose),
+                         object_rolling_friction=float(object_rolling_friction))
         env = RetrievalEnv(cfg, progress=progress)
         policy = _policy(method, env, checkpoint)
         label = getattr(policy, "name", method)
@@ -171,14 +178,16 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     return result()
 
 
-def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels, sweep: bool) -> list[dict]:
+def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels, sweep: bool,
+               scene: dict) -> list[dict]:
     """Per level, the objects' rates that a partial result ``resume`` already has (ValueError naming
     the first setting that differs from this run's)."""
     if resume is None:
         return [dict() for _ in levels]
-    want = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "seed": seed}
+    want = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "seed": seed, **scene}
+    older = {"pose": "stable", "object_rolling_friction": 0.0}  # results written before these options
     for key, value in want.items():
-        if resume.get(key) != value:
+        if resume.get(key, older.get(key)) != value:
             raise ValueError(f"resume: {key} = {resume.get(key)!r} in the partial result, but this run has {value!r}")
     if sweep:
         have = [float(p["force_noise_n"]) for p in resume.get("noise_sweep", [])]
@@ -251,6 +260,8 @@ def _write_json(path: str, result: dict) -> None:
 
 
 def main(argv=None) -> int:
+    from .config import add_scene_arguments, scene_options
+
     ap = argparse.ArgumentParser(description="Success-rate table of a method on the retrieval task.")
     ap.add_argument("--method", choices=["a2g", "a2g-push", "oracle", "checkpoint"], default="a2g")
     ap.add_argument("--checkpoint", help="a trained policy (model_<iter>.pt) for --method checkpoint")
@@ -263,6 +274,7 @@ def main(argv=None) -> int:
     ap.add_argument("--plot", default=None, help="PNG path of the sweep plot (default next to --json, or noise_sweep.png)")
     ap.add_argument("--physics", choices=["paper", "fast"], default="fast")
     ap.add_argument("--beads", type=int, default=4000, help="beads per env in granular mode")
+    add_scene_arguments(ap)
     ap.add_argument("--num-envs", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--replay", help="record env 0's first episode as a self-contained HTML replay here")
@@ -285,7 +297,7 @@ def main(argv=None) -> int:
                        args.num_envs, args.checkpoint, NOISE_SWEEP_N if args.noise_sweep else None, args.beads,
                        watch=Watch(args.replay, args.live) if (args.replay or args.live) else None,
                        on_object=(lambda part: _write_json(args.json_path, part)) if args.json_path else None,
-                       resume=resume)
+                       resume=resume, **scene_options(args))
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -194,11 +194,15 @@ def _runner_class():
 
 
 def _make_env(phase: Phase, args, seed: int, privileged_critic: bool = False):
-    from .config import TaskConfig, parse_objects
+    from geodem.layout import EpisodeLayout
+
+    from .config import TaskConfig, parse_objects, scene_options
     from .env import RetrievalEnv
 
+    scene = scene_options(args)
     cfg = TaskConfig(mode=phase.name, objects=parse_objects(args.objects), num_envs=phase.num_envs, seed=seed,
-                     physics=args.physics, beads=args.beads, privileged_critic=privileged_critic)
+                     physics=args.physics, beads=args.beads, privileged_critic=privileged_critic,
+                     layout=EpisodeLayout(pose=scene["pose"]), object_rolling_friction=scene["object_rolling_friction"])
     return RetrievalEnv(cfg, progress=True)
 
 
@@ -305,6 +309,8 @@ def _ppo_overrides(items) -> dict:
 
 
 def main(argv=None) -> int:
+    from .config import add_scene_arguments, scene_options
+
     ap = argparse.ArgumentParser(description="Train the GEOTACT policy with PPO (rsl-rl-lib).")
     ap.add_argument("--preset", choices=PRESETS, default=None)
     ap.add_argument("--objects", default=None, help="train, unseen, all or NAME[,NAME...]")
@@ -316,6 +322,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--physics", choices=["paper", "fast"], default="fast")
     ap.add_argument("--beads", type=int, default=None, help="beads per env in granular media (default 4000)")
+    add_scene_arguments(ap)
     ap.add_argument("--run-dir", default=None)
     ap.add_argument("--resume", action="store_true", help="continue the run in --run-dir from its latest checkpoint")
     ap.add_argument("--arch", choices=["cpu", "cuda", "auto"], default=None, help="default: $GEODEM_ARCH or auto")
@@ -363,7 +370,8 @@ def main(argv=None) -> int:
             runs.insert(0, ("tabletop", latest_checkpoint(tab)))
         for mode, ckpt in runs:
             res = evaluate("checkpoint", mode, args.objects, args.eval_trials, physics=args.physics, seed=args.seed + 7,
-                           num_envs=min(8, args.eval_trials), checkpoint=str(ckpt), beads=args.beads)
+                           num_envs=min(8, args.eval_trials), checkpoint=str(ckpt), beads=args.beads,
+                           **scene_options(args))
             table = markdown_table(res)
             out = Path(args.run_dir) / f"eval_{mode}.json"
             out.write_text(json.dumps(dict(res, checkpoint=str(ckpt)), indent=2) + "\n")
