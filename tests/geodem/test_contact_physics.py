@@ -237,6 +237,45 @@ def test_spinning_sphere_slides_then_rolls(rolling):
 
 
 # ------------------------------------------------------------------------------------------------
+# Rolling resistance (cdt): a sphere rolling on a flat floor decelerates at 5/7 μ_r g, whatever its speed
+
+MU_ROLL = 0.05
+
+
+@pytest.fixture(scope="module")
+def rolling_resistance():
+    """Two envs: one bead rolling without slipping on the floor at 0.1 m/s and at 0.05 m/s."""
+    cfg = _config(1, gravity=(0.0, 0.0, -G), floor=True, num_envs=2,
+                  wall=geodem.MaterialConfig(sliding_friction=MU_WALL, rolling_friction=MU_ROLL))
+    scene = geodem.Scene(cfg)
+    z = R - _resting_overlap(cfg, G)
+    v0 = np.array([0.1, 0.05])
+    x = np.array([[[0.02, 0.05, z]], [[0.02, 0.05, z]]])
+    v = np.array([[[v0[0], 0, 0]], [[v0[1], 0, 0]]])
+    w = np.array([[[0, v0[0] / R, 0]], [[0, v0[1] / R, 0]]])  # rolling: v = ω R about +y
+    scene.set_beads([0, 1], x, v, w)
+    t, xs, vs = [], [], []
+    for _ in range(50):  # 0.5 s sampled every 10 ms
+        scene.step(100)
+        t.append(scene.time_s[0])
+        xs.append(scene.bead_positions()[:, 0, 0].astype(np.float64))
+        vs.append(scene.bead_velocities()[:, 0, 0].astype(np.float64))
+    return v0, np.array(t), np.array(xs), np.array(vs)
+
+
+def test_rolling_resistance_decelerates_at_five_sevenths_mu_g(rolling_resistance):
+    v0, t, x, v = rolling_resistance
+    a_theory = 5.0 / 7.0 * MU_ROLL * G  # torque μ_r F_n R against I = 2/5 m R², rolling without slip
+    for e in range(2):
+        moving = (t > 0.02) & (v[:, e] > 0.2 * v0[e])
+        a_meas = -_slope(t[moving], v[moving, e])
+        assert abs(a_meas / a_theory - 1) < 0.03, f"env {e}: deceleration {a_meas:.4f} vs 5/7 μ_r g = {a_theory:.4f}"
+        # it stops where v0² / 2a says, and stays stopped
+        assert x[-1, e] - 0.02 == pytest.approx(v0[e] ** 2 / (2 * a_theory), rel=0.05)
+        assert abs(v[-1, e]) < 1e-3 * v0[e] and abs(x[-1, e] - x[-5, e]) < 1e-5
+
+
+# ------------------------------------------------------------------------------------------------
 # A sphere that cannot roll (rotation locked): sticks for tan α < μ, slides for tan α > μ
 
 

@@ -274,6 +274,23 @@ def test_resting_pose_long_cuboid_and_ball():
     assert shapes.rest_height_m(can, shapes.resting_orientation(can)) == pytest.approx(0.033, rel=0.01)
 
 
+def test_largest_face_stands_the_can_on_its_end_and_keeps_the_others_lying():
+    can = shapes.get("tomato_soup_can")
+    q = shapes.largest_face_orientation(can)
+    assert shapes.rest_height_m(can, q) == pytest.approx(0.1005 / 2, rel=0.01)  # half its 0.101 m height
+    axis = shapes.quat_rotate(q, np.array([1.0, 0.0, 0.0]))  # the can's axis (smallest moment, body x)
+    assert abs(axis[2]) == pytest.approx(1.0, abs=1e-9)
+    world = shapes.quat_rotate(q, can.mesh.vertices)
+    bottom = world[:, 2] < world[:, 2].min() + 1e-9
+    assert bottom.sum() >= 16  # it stands on the whole end cap, not on an edge of the side
+    for name in ("cube", "long_cuboid", "pentagram", "l_shape", "potted_meat_can"):
+        s = shapes.get(name)  # their largest face is also their lowest pose
+        assert shapes.rest_height_m(s, shapes.largest_face_orientation(s)) == pytest.approx(
+            shapes.rest_height_m(s, shapes.resting_orientation(s)), abs=1e-9), name
+    ball = shapes.get("ball")  # no flat face at all: the stable pose
+    np.testing.assert_array_equal(shapes.largest_face_orientation(ball), shapes.resting_orientation(ball))
+
+
 @pytest.mark.parametrize("name", shapes.ALL_OBJECTS)
 def test_resting_pose_is_the_lowest(name):
     s = shapes.get(name)

@@ -12,7 +12,9 @@ import torch
 import geodem_rl  # noqa: F401  (registers geodem/Retrieval-v0)
 from geodem.errors import ConfigError
 from geodem_rl.baselines import A2G, Oracle
-from geodem_rl.config import TaskConfig, parse_objects
+from geodem.layout import EpisodeLayout
+from geodem.shapes import quat_rotate
+from geodem_rl.config import TaskConfig, parse_objects, scene_config
 from geodem_rl.env import RetrievalEnv
 from geodem_rl.sensing import ENTRY, History, filter_contacts, make_entry
 
@@ -79,6 +81,10 @@ def test_bad_task_config_names_the_field():
         RetrievalEnv(TaskConfig(num_envs=0))
     with pytest.raises(ConfigError, match="force_noise_n"):
         RetrievalEnv(TaskConfig(force_noise_n=-1.0))
+    with pytest.raises(ConfigError, match="layout.pose"):
+        RetrievalEnv(TaskConfig(layout=EpisodeLayout(pose="upright")))
+    with pytest.raises(ConfigError, match="object_rolling_friction"):
+        RetrievalEnv(TaskConfig(object_rolling_friction=-0.1))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -319,7 +325,27 @@ def test_evaluate_resumes_a_partial_result(tmp_path):
     assert res["per_object"]["cube"] == 0.5 and res["per_object"]["ball"] in (0.0, 1.0) and "complete" not in res
     out.write_text(json.dumps(dict(partial, trials_per_object=3)))
     assert main(args + ["--resume"]) == 2  # other settings: refused, naming the field
+    out.write_text(json.dumps(dict(partial, pose="largest-face")))
+    assert main(args + ["--resume"]) == 2  # measured with the can standing: not this scene
     assert main(args[:-2] + ["--resume"]) == 2  # nothing to resume from
+
+
+def test_scene_options_stand_the_can_on_its_end_and_resist_its_rolling():
+    assert scene_config(TaskConfig()).pairs.object_wall.rolling_friction == 0.0  # PHYSICS.md's default
+    cfg = TaskConfig(mode="tabletop", objects=("tomato_soup_can",), num_envs=2, seed=0,
+                     layout=EpisodeLayout(pose="largest-face"), object_rolling_friction=0.1)
+    assert scene_config(cfg).pairs.object_wall.rolling_friction == 0.1
+    env = RetrievalEnv(cfg, progress=False)  # placed, then pushed by the approach until the first contact
+    for _ in range(3):
+        env.step(torch.tensor([NOOP, NOOP]))
+    st = env.scene.object_state()
+    for e in range(2):
+        axis = quat_rotate(st["q"][e], np.array([1.0, 0.0, 0.0]))  # the can's axis
+        assert abs(axis[2]) > math.cos(math.radians(5.0)), f"env {e}: the can tipped over ({axis})"
+        assert st["x"][e, 2] == pytest.approx(0.1005 / 2, abs=0.003)
+    lying = RetrievalEnv(TaskConfig(mode="tabletop", objects=("tomato_soup_can",), num_envs=1, seed=0), progress=False)
+    axis = quat_rotate(lying.scene.object_state()["q"][0], np.array([1.0, 0.0, 0.0]))
+    assert abs(axis[2]) < 0.1  # by default it lies on its side
 
 
 def test_table_layouts_of_long_objects_start_clear_of_fingers_and_walls():
