@@ -76,7 +76,7 @@ class TaskConfig:
         0.1 resists a rolling ball like 0.1 × 5 mm / 30 mm ≈ 0.017 of its own radius). It sets the
         preset scene's ``pairs.object_wall``; a given ``scene`` keeps its own pairs.
     layout.pose: how the object is set down (``stable``: lowest centre of mass, PHYSICS.md's default;
-        ``largest-face``: on its largest flat face, so the tomato can stands on its end).
+        ``largest-face``: on its largest flat face, so the tomato can stands on its end; tabletop only).
     privileged_critic: append the true state (:data:`geodem_rl.sensing.PRIVILEGED`) to the critic's
     observation (an asymmetric actor-critic; the policy's observation is unchanged).
     """
@@ -126,6 +126,9 @@ def validate_task(cfg: TaskConfig) -> TaskConfig:
         v = getattr(cfg, name)
         check(isinstance(v, int) and not isinstance(v, bool) and v >= lo, name, v, f"an integer >= {lo}")
     check(cfg.layout.pose in POSES, "layout.pose", cfg.layout.pose, " or ".join(POSES))
+    # the banked beds bury each object in its stable pose, under a bed PHYSICS.md sizes for that pose
+    check(cfg.mode == "tabletop" or cfg.layout.pose == "stable", "layout.pose", cfg.layout.pose,
+          "stable in granular mode (largest-face is a tabletop option)")
     for name in ("location_noise_m", "force_noise_n", "reward_alpha", "reward_beta", "object_rolling_friction"):
         v = getattr(cfg, name)
         check(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, name, v, "a finite number >= 0")
@@ -194,7 +197,7 @@ def add_scene_arguments(ap) -> None:
     """The CLIs' options of the scene beyond the physics preset (defaults: PHYSICS.md's)."""
     ap.add_argument("--pose", choices=sorted(POSES), default=None,
                     help="how objects are set down: stable (lowest centre of mass, default) or largest-face "
-                         "(the tomato can stands on its end)")
+                         "(the tomato can stands on its end; tabletop only)")
     ap.add_argument("--object-rolling-friction", type=float, default=None, metavar="MU",
                     help="rolling resistance of the object on the table/floor (cdt at the clump spheres; default 0)")
 

@@ -349,6 +349,9 @@ def main(argv=None) -> int:
         for name in ("num_envs", "iterations", "tabletop_iterations", "beads"):
             if int(getattr(args, name)) < (0 if name == "beads" else 1):
                 raise ValueError(f"--{name.replace('_', '-')} = {getattr(args, name)} is out of range: allowed >= 1")
+        if scene_options(args)["pose"] != "stable" and args.preset in ("geotact", "geotact-granular"):
+            raise ValueError(f"--pose {args.pose} is out of range for --preset {args.preset}: allowed stable "
+                             "(largest-face is a tabletop option; the granular beds bury objects in their stable pose)")
         if args.init_from and not Path(args.init_from).is_file():
             raise ValueError(f"--init-from {args.init_from}: no such checkpoint")
         import geodem

@@ -83,6 +83,8 @@ def test_bad_task_config_names_the_field():
         RetrievalEnv(TaskConfig(force_noise_n=-1.0))
     with pytest.raises(ConfigError, match="layout.pose"):
         RetrievalEnv(TaskConfig(layout=EpisodeLayout(pose="upright")))
+    with pytest.raises(ConfigError, match="layout.pose.*granular"):  # the bed would not bury a standing can
+        RetrievalEnv(TaskConfig(mode="granular", layout=EpisodeLayout(pose="largest-face")))
     with pytest.raises(ConfigError, match="object_rolling_friction"):
         RetrievalEnv(TaskConfig(object_rolling_friction=-0.1))
 
