@@ -13,7 +13,7 @@ import numpy as np
 from .beds import BedBank, bed_seed, lattice_positions
 from .config import SceneConfig, finger_reach_m, validate, validate_object_step
 from .engine import BeadEngine
-from .errors import ConfigError
+from .errors import ConfigError, SimulationError
 from .runtime import runtime_info
 
 __all__ = ["Scene"]
@@ -88,16 +88,35 @@ class Scene:
     def step(self, n: int = 1, env_ids=None) -> None:
         """Advance the envs ``env_ids`` (all if None) by ``n`` substeps of ``dt``; the others keep
         their state and their clock, and cost nothing. Each env's result does not depend on which
-        others ran beside it. A tripped guard raises SimulationError."""
+        others ran beside it. A tripped guard stops only the env that tripped it: the others still
+        run their ``n`` substeps, then SimulationError is raised for the first env that tripped (its
+        ``envs`` attribute lists all of them, in the order they tripped); a lost barrier, which is no
+        one env's, raises at once."""
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise ConfigError(f"n = {n!r} is out of range: allowed an integer >= 0 (substeps)")
-        ids = None if env_ids is None else np.unique(self._env_ids(env_ids))
-        done = self._engine.run(int(n), ids)
-        if ids is None:
-            self.substeps += done  # what ran, also when a guard stopped the run early
-        else:
-            self.substeps[ids] += done
-        self._engine.check()
+        ids = np.arange(self.num_envs) if env_ids is None else np.unique(self._env_ids(env_ids))
+        target = self.substeps[ids] + int(n)
+        tripped: list[SimulationError] = []
+        while ids.size:
+            left = target - self.substeps[ids]
+            if not (left > 0).any():
+                break
+            sel = ids[left > 0]
+            run = int(left[left > 0].min())  # envs that a trip cut short catch up in as few runs as it takes
+            done = self._engine.run(run, None if sel.size == self.num_envs else sel)
+            self.substeps[sel] += done  # what ran, also when a guard stopped the run early
+            try:
+                self._engine.check()
+            except SimulationError as err:
+                if err.env is None:
+                    raise
+                tripped.append(err)
+                keep = ids != err.env  # that env stays where its guard stopped it
+                ids, target = ids[keep], target[keep]
+        if tripped:
+            first = tripped[0]
+            first.envs = [t.env for t in tripped]
+            raise first
 
     def _env_ids(self, env_ids) -> np.ndarray:
         if env_ids is None:
@@ -400,17 +419,29 @@ class Scene:
         """Step the envs ``env_ids`` (all if None) until none of their grippers is moving or closing
         (or ``max_substeps``), in chunks of ``chunk`` substeps; returns the substeps run. With
         ``only_busy`` each chunk advances only the envs whose gripper is still busy (the others wait,
-        their clocks stopped) — the cheap way to finish moves of different lengths."""
+        their clocks stopped) — the cheap way to finish moves of different lengths. A tripped guard
+        stops only its env, as in :meth:`step`."""
         ids = self._env_ids(env_ids)
         done = 0
-        while done < max_substeps:
+        tripped: list[SimulationError] = []
+        while done < max_substeps and ids.size:
             st = self._engine.gripper_state()
             busy = ids[(st["moving"] | st["closing"])[ids]]
             if busy.size == 0:
                 break
             n = min(chunk, max_substeps - done)
-            self.step(n, busy if only_busy else (None if env_ids is None else ids))
+            try:
+                self.step(n, busy if only_busy else (None if env_ids is None and not tripped else ids))
+            except SimulationError as err:  # as in step: the others go on, the error comes at the end
+                if err.env is None:
+                    raise
+                tripped.append(err)
+                ids = ids[~np.isin(ids, err.envs)]
             done += n
+        if tripped:
+            first = tripped[0]
+            first.envs = [e for t in tripped for e in t.envs]
+            raise first
         return done
 
     def gripper_state(self) -> dict[str, np.ndarray]:

@@ -143,22 +143,18 @@ class RetrievalEnv(VecEnv):
         move = active & ~grasp
         steps = a.to(torch.float32) - torch.tensor([1.0, 1.0, 1.0, 0.0])
         # Move, then grasp; an env whose physics trips a guard ends its episode as a failure (the
-        # others' moves of that step end where the run stopped)
+        # others' moves and grasps go on as if it were not there)
         failed = torch.zeros(self.num_envs, dtype=torch.bool)
         success = torch.zeros(self.num_envs, dtype=torch.bool)
         move_ids = torch.nonzero(move).flatten().numpy()
         if move_ids.size:
-            self._guarded(lambda: self._apply_moves(move_ids, steps[move_ids].numpy()), failed)
+            self._mark_failed(failed, self._apply_moves(move_ids, steps[move_ids].numpy()))
             p, f = self._reading(move_ids)
             self.history.push(torch.from_numpy(move_ids), make_entry(p, f, steps[move_ids]))
         grasp_ids = torch.nonzero(grasp & ~failed).flatten().numpy()
         if grasp_ids.size:
-            ok = np.zeros(len(grasp_ids), dtype=bool)
-
-            def run_grasp():
-                ok[:] = self._grasp(grasp_ids)
-
-            self._guarded(run_grasp, failed)
+            ok, tripped = self._grasp(grasp_ids)
+            self._mark_failed(failed, tripped)
             success[grasp_ids] = torch.from_numpy(ok) & ~failed[grasp_ids]
         attempted = grasp.clone()
         grasp = grasp | failed  # a failed env ends like an unsuccessful grasp
@@ -223,9 +219,10 @@ class RetrievalEnv(VecEnv):
         xy = self._finger_xy(pos, yaw, opening)
         return bool((xy >= self._lo + m).all() and (xy <= self._hi - m).all())
 
-    def _apply_moves(self, ids: np.ndarray, steps: np.ndarray) -> None:
+    def _apply_moves(self, ids: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """Command each env's move (steps (n, 4) signed units) and run them, each env for at least
-        one unit step; envs whose move is shorter wait with their clocks stopped."""
+        one unit step; envs whose move is shorter wait with their clocks stopped. Returns the envs
+        whose guard tripped."""
         st = self.scene.gripper_state()
         lengths = np.empty(len(ids), dtype=np.int64)
         for k, e in enumerate(ids):
@@ -239,25 +236,34 @@ class RetrievalEnv(VecEnv):
                 rot = rot if self._inside(pos + d, yaw + rot, opening) else 0.0
             n = self.scene.move_gripper([e], d, rot) if (d.any() or rot) else 0
             lengths[k] = max(n, self._unit_substeps)
-        self._run_lengths(ids, lengths)
+        return self._run_lengths(ids, lengths)
 
-    def _run_lengths(self, ids: np.ndarray, lengths: np.ndarray) -> None:
-        """Advance env ids[k] by lengths[k] substeps, batching the envs still running."""
-        done = 0
+    def _run_lengths(self, ids: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+        """Advance env ids[k] by lengths[k] substeps, batching the envs still running; returns the
+        envs whose guard tripped (they stop there, the others run on)."""
+        done, tripped = 0, []
         for n in np.unique(lengths):
-            self.scene.step(int(n - done), env_ids=ids[lengths >= n])
+            run = ids[(lengths >= n) & ~np.isin(ids, tripped)]
+            tripped += self._run(int(n - done), run).tolist()
             done = int(n)
+        return np.asarray(tripped, dtype=np.int64)
 
-    def _guarded(self, run, failed: torch.Tensor) -> None:
-        """Call ``run``; a SimulationError of one env marks it in ``failed`` (and is counted in
-        ``sim_errors_total``); other errors propagate."""
+    def _run(self, n: int, ids: np.ndarray) -> np.ndarray:
+        """``scene.step(n, ids)``; returns the envs whose guard tripped (a SimulationError that is
+        no one env's propagates). The others have run their n substeps (:meth:`geodem.Scene.step`)."""
         try:
-            run()
+            self.scene.step(int(n), env_ids=ids)
         except SimulationError as err:
             if err.env is None:
                 raise
-            failed[err.env] = True
-            self.sim_errors_total += 1
+            return np.asarray(err.envs, dtype=np.int64)
+        return np.zeros(0, dtype=np.int64)
+
+    def _mark_failed(self, failed: torch.Tensor, envs: np.ndarray) -> None:
+        """Envs whose guard tripped end their episode as failures (counted in ``sim_errors_total``)."""
+        if len(envs):
+            failed[torch.from_numpy(np.asarray(envs, dtype=np.int64))] = True
+            self.sim_errors_total += len(envs)
 
     def _reading(self, ids: np.ndarray, noise: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
         tac = self.scene.tactile()
@@ -266,31 +272,40 @@ class RetrievalEnv(VecEnv):
                                self.cfg.location_noise_m if noise else 0.0, self.cfg.force_noise_n if noise else 0.0,
                                self._noise)
 
-    def _grasp(self, ids: np.ndarray) -> np.ndarray:
-        """Close, lift and judge envs ``ids``; returns success per env (bool array)."""
+    def _grasp(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Close, lift and judge envs ``ids``; returns success per env (bool array) and the envs
+        whose guard tripped (failed; the others' grasps go on without them)."""
         g, sc = self._g, self.scene
         z0 = sc.object_state()["x"][ids, 2].astype(np.float64)
         sc.close_gripper(ids)
         opening = sc.gripper_state()["opening"][ids]
         close_steps = int(np.ceil((opening.max() - 2 * g.finger_radius_m) / (2 * g.closing_speed_m_s) / self._dt)) + 20
-        sc.run_gripper(close_steps, chunk=50, env_ids=ids, only_busy=True)
+        try:
+            sc.run_gripper(close_steps, chunk=50, env_ids=ids, only_busy=True)
+            tripped = []
+        except SimulationError as err:
+            if err.env is None:
+                raise
+            tripped = list(err.envs)
         # Lift in chunks. An env whose object touches neither finger (closed on nothing, or dropped
         # during the lift) has failed and stops there: nothing can raise its object any more.
-        n = sc.move_gripper(ids, (0.0, 0.0, g.lift_height_m), speed=g.lift_speed_m_s)
-        lifting = ids
+        lifting = ids[~np.isin(ids, tripped)]
+        n = sc.move_gripper(lifting, (0.0, 0.0, g.lift_height_m), speed=g.lift_speed_m_s) if lifting.size else 0
         for k in range(_LIFT_CHUNKS):
             lifting = lifting[self._touching(lifting)]
             if lifting.size == 0:
                 break
             m = (k + 1) * n // _LIFT_CHUNKS - k * n // _LIFT_CHUNKS
             if m:
-                sc.step(m, env_ids=lifting)
+                tripped += self._run(m, lifting).tolist()
+                lifting = lifting[~np.isin(lifting, tripped)]
         lifted = np.isin(ids, lifting[self._touching(lifting)])
         obj = sc.object_state()["x"][ids].astype(np.float64)
         st = sc.gripper_state()
         rise = obj[:, 2] - z0
         planar = np.linalg.norm(obj[:, :2] - st["pos"][ids, :2], axis=1)
-        return lifted & (rise >= 0.08) & (planar < 0.5 * st["opening"][ids])
+        ok = lifted & (rise >= 0.08) & (planar < 0.5 * st["opening"][ids]) & ~np.isin(ids, tripped)
+        return ok, np.asarray(tripped, dtype=np.int64)
 
     def _touching(self, ids: np.ndarray) -> np.ndarray:
         """Whether the object of each env ``ids`` presses on at least one finger (bool array)."""
@@ -351,12 +366,7 @@ class RetrievalEnv(VecEnv):
         for _ in range(self.cfg.max_redraws + 1):
             for e in pending:
                 self._draw(int(e))
-            try:
-                pending = self._approach(pending)
-            except SimulationError as err:  # that env is re-drawn (counted as a miss), the others redo theirs
-                if err.env is None:
-                    raise
-                self.sim_errors_total += 1
+            pending = self._approach(pending)  # missed, or tripped a guard: re-drawn (counted as a miss)
             if pending.size == 0:
                 break
             self.misses[pending] += 1
@@ -373,28 +383,36 @@ class RetrievalEnv(VecEnv):
         self.prev_dist[t_ids] = self._distance()[t_ids]
 
     def _approach(self, ids: np.ndarray) -> np.ndarray:
-        """Descend, shake and advance envs ``ids``; returns the envs that missed."""
+        """Descend, shake and advance envs ``ids``; returns the envs that missed or whose guard
+        tripped (counted in ``sim_errors_total``); the others' approaches go on without them."""
         cfg, sc, lay = self.cfg, self.scene, self.cfg.layout
+        tripped: list[int] = []
+
+        def drop(envs: np.ndarray) -> None:
+            tripped.extend(envs.tolist())
+            self.sim_errors_total += len(envs)
+
         if cfg.mode == "granular":
             if not sc.config.bed.gripper_inserted:
                 st = sc.gripper_state()
                 lengths = np.array([sc.move_gripper([int(e)], (0.0, 0.0, lay.tip_height_m - float(st["pos"][e, 2])))
                                     for e in ids])
-                self._run_lengths(ids, lengths)
+                drop(self._run_lengths(ids, lengths))
             for _ in range(lay.shake_cycles):
                 for dy in (lay.shake_amplitude_m, -2 * lay.shake_amplitude_m, lay.shake_amplitude_m):
-                    n = sc.move_gripper(ids, (0.0, dy, 0.0))
-                    sc.step(n, env_ids=ids)
-        pending = ids
+                    live = ids[~np.isin(ids, tripped)]
+                    if live.size:
+                        drop(self._run(sc.move_gripper(live, (0.0, dy, 0.0)), live))
+        pending = ids[~np.isin(ids, tripped)]
         for _ in range(int(round(lay.miss_distance_m / cfg.step_m))):
-            n = sc.move_gripper(pending, (cfg.step_m, 0.0, 0.0))
-            sc.step(n, env_ids=pending)
-            p, f = self._reading(pending, noise=False)
-            touched = (f.abs().sum(dim=(1, 2)) > 0).numpy()
-            pending = pending[~touched]
             if pending.size == 0:
                 break
-        return pending
+            drop(self._run(sc.move_gripper(pending, (cfg.step_m, 0.0, 0.0)), pending))
+            pending = pending[~np.isin(pending, tripped)]
+            if pending.size:
+                p, f = self._reading(pending, noise=False)
+                pending = pending[~(f.abs().sum(dim=(1, 2)) > 0).numpy()]
+        return np.concatenate([pending, np.asarray(tripped, dtype=np.int64)])
 
     # ----------------------------------------------------------------------------------------------
     def set_paused(self, mask) -> None:

@@ -212,6 +212,22 @@ def test_speed_guard(guarded):
         guarded.step(5)
 
 
+def test_a_tripped_guard_stops_only_its_env(guarded):
+    """The other env runs all its substeps, bit for bit as without the trip; the error comes after."""
+    guarded.set_beads(None, _spread())
+    guarded.step(30)
+    clean = guarded.bead_positions()[0].copy()
+    v = np.zeros((27, 3))
+    v[3] = [0.0, 25.0, 0.0]  # env 1 trips the speed guard on its first substep
+    guarded.set_beads([0], _spread())
+    guarded.set_beads([1], _spread(), v)
+    with pytest.raises(SimulationError, match="env 1") as err:
+        guarded.step(30)
+    assert err.value.env == 1 and err.value.envs == [1]
+    assert guarded.substeps[0] == 30 and guarded.substeps[1] < 30
+    np.testing.assert_array_equal(guarded.bead_positions()[0], clean)
+
+
 def test_scene_runs_again_after_a_guard(guarded):
     v = np.zeros((27, 3))
     v[3] = [0.0, 25.0, 0.0]
@@ -270,8 +286,10 @@ def test_both_drivers_stop_at_the_same_substep_after_a_guard(guarded):
         messages.append(str(err.value))
     assert messages[0] == messages[1]
     np.testing.assert_array_equal(states[0], states[1])
-    # the substep that tripped the guard ran, and is counted
-    assert guarded.substeps.tolist() == phases.substeps.tolist() == [1] * guarded.num_envs
+    # the substep that tripped the guard ran, and is counted. The guard names one env (the lowest);
+    # the other, which tripped in the same substep, runs on alone and trips again in its next one
+    assert guarded.substeps.tolist() == phases.substeps.tolist() == [1, 2]
+    assert err.value.envs == [0, 1]
 
 
 def test_numpy_scalars_are_accepted():

@@ -373,6 +373,26 @@ def test_a_tripped_guard_ends_only_that_episode(table):
     assert (table.episode_length_buf[[0, 2]] == lengths[[0, 2]] + 1).all()
 
 
+def test_a_guard_tripped_in_one_grasp_spares_the_grasps_beside_it(table):
+    """Three envs grasp in the same step; env 1's finger starts inside its object. Envs 0 and 2,
+    each with its cube centred between the fingers, still lift it."""
+    from geodem.layout import object_rest_pose
+
+    table.reset()
+    sc = table.scene
+    _, z = object_rest_pose(sc.shape("cube"), sc._clumps["cube"], sc.config.objects.sphere_radius_m, 0.0)
+    for e in (0, 2):
+        g = sc.gripper_state()["pos"][e]
+        sc.set_object([e], "cube", (g[0], g[1], z))
+    x = sc.object_state()["x"][1]
+    sc.set_gripper([1], (x[0], x[1] - 0.0715, 0.015))  # the right finger inside the object
+    _, rew, done, extras = table.step(torch.tensor([[1.0, 1, 1, 1]] * 3))
+    assert done.tolist() == [True, True, True]
+    assert extras["episode"]["sim_errors"].tolist() == [0.0, 1.0, 0.0]
+    assert extras["success"].tolist() == [True, False, True]
+    assert rew[0] > 790 and rew[2] > 790
+
+
 def test_the_table_has_no_walls_and_its_workspace_ends_at_the_tables_edge(table):
     """On the table (the paper's open-air tabletop) a finger may pass where the container's wall
     would be, up to TABLE_MARGIN_M beyond it; with walls (granular mode's container) the workspace
