@@ -22,6 +22,8 @@ Observation: :mod:`geodem_rl.sensing` (160 floats for h = 10), read at the last 
 action step; the critic's copy ends with the privileged state where ``privileged_critic`` is set. Reward: α (1/(d_t + 0.1) − 1/(d_{t−1} + 0.1)) + β [success], d the planar distance
 between the gripper centre and the object's centre of mass (d_{−1}: at the end of the approach).
 Finished envs (grasp or 100 steps; ``extras["time_outs"]`` marks the latter) reset themselves.
+An env whose physics trips a guard ends its episode as a failure (``sim_errors``); the other envs'
+moves, approaches and grasps of that step go on as if it were not there.
 """
 
 from __future__ import annotations
