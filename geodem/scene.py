@@ -110,13 +110,11 @@ class Scene:
             except SimulationError as err:
                 if err.env is None:
                     raise
+                err.envs = [err.env]
                 tripped.append(err)
                 keep = ids != err.env  # that env stays where its guard stopped it
                 ids, target = ids[keep], target[keep]
-        if tripped:
-            first = tripped[0]
-            first.envs = [t.env for t in tripped]
-            raise first
+        _raise_tripped(tripped)
 
     def _env_ids(self, env_ids) -> np.ndarray:
         if env_ids is None:
@@ -438,10 +436,7 @@ class Scene:
                 tripped.append(err)
                 ids = ids[~np.isin(ids, err.envs)]
             done += n
-        if tripped:
-            first = tripped[0]
-            first.envs = [e for t in tripped for e in t.envs]
-            raise first
+        _raise_tripped(tripped)
         return done
 
     def gripper_state(self) -> dict[str, np.ndarray]:
@@ -508,3 +503,11 @@ def _finite_vec(name: str, a, n: int) -> np.ndarray:
 def _positive_scalar(name: str, v) -> None:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not np.isfinite(v) or v <= 0:
         raise ConfigError(f"{name} = {v!r} is out of range: allowed a finite number > 0")
+
+
+def _raise_tripped(tripped: list[SimulationError]) -> None:
+    """Raise the first of the guard errors a run collected, its ``envs`` listing every env that tripped."""
+    if tripped:
+        first = tripped[0]
+        first.envs = [e for t in tripped for e in t.envs]
+        raise first

@@ -812,9 +812,7 @@ def resting_orientation(shape: RigidShape) -> np.ndarray:
     dist = np.einsum("ij,ij->i", normals, np.asarray(hull.triangles, dtype=np.float64)[:, 0])
     tol = 1e-7 * shape.bounding_radius_m
     cand = np.nonzero(dist <= dist.min() + tol)[0]
-    keys = np.round(normals[cand], 6)
-    best = cand[np.lexsort((keys[:, 0], keys[:, 1], keys[:, 2]))[0]]
-    return _face_down(normals[best])
+    return _face_down(_first_by_normal(normals, cand))
 
 
 def largest_face_orientation(shape: RigidShape) -> np.ndarray:
@@ -828,9 +826,13 @@ def largest_face_orientation(shape: RigidShape) -> np.ndarray:
     if area.size == 0 or area.max() < 0.05 * hull.area:
         return resting_orientation(shape)
     cand = np.nonzero(area >= area.max() * (1.0 - 1e-6))[0]
-    keys = np.round(np.asarray(hull.facets_normal, dtype=np.float64)[cand], 6)
-    best = cand[np.lexsort((keys[:, 0], keys[:, 1], keys[:, 2]))[0]]
-    return _face_down(np.asarray(hull.facets_normal[best], dtype=np.float64))
+    return _face_down(_first_by_normal(np.asarray(hull.facets_normal, dtype=np.float64), cand))
+
+
+def _first_by_normal(normals: np.ndarray, cand: np.ndarray) -> np.ndarray:
+    """Of the tied faces ``cand``, the normal closest to −z, then −y, then −x of the body frame."""
+    keys = np.round(normals[cand], 6)
+    return normals[cand[np.lexsort((keys[:, 0], keys[:, 1], keys[:, 2]))[0]]]
 
 
 def _face_down(n: np.ndarray) -> np.ndarray:

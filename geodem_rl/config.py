@@ -206,3 +206,8 @@ def scene_options(args) -> dict:
     """``pose`` and ``object_rolling_friction`` from :func:`add_scene_arguments`' options (None: the default)."""
     return {"pose": args.pose or "stable",
             "object_rolling_friction": 0.0 if args.object_rolling_friction is None else float(args.object_rolling_friction)}
+
+
+def scene_fields(pose: str = "stable", object_rolling_friction: float = 0.0) -> dict:
+    """The :class:`TaskConfig` fields of the scene options (``layout`` and ``object_rolling_friction``)."""
+    return {"layout": EpisodeLayout(pose=pose), "object_rolling_friction": float(object_rolling_friction)}

@@ -251,15 +251,9 @@ class RetrievalEnv(VecEnv):
         return np.asarray(tripped, dtype=np.int64)
 
     def _run(self, n: int, ids: np.ndarray) -> np.ndarray:
-        """``scene.step(n, ids)``; returns the envs whose guard tripped (a SimulationError that is
-        no one env's propagates). The others have run their n substeps (:meth:`geodem.Scene.step`)."""
-        try:
-            self.scene.step(int(n), env_ids=ids)
-        except SimulationError as err:
-            if err.env is None:
-                raise
-            return np.asarray(err.envs, dtype=np.int64)
-        return np.zeros(0, dtype=np.int64)
+        """``scene.step(n, ids)``; returns the envs whose guard tripped. The others have run their n
+        substeps (:meth:`geodem.Scene.step`)."""
+        return _tripped(lambda: self.scene.step(int(n), env_ids=ids))
 
     def _mark_failed(self, failed: torch.Tensor, envs: np.ndarray) -> None:
         """Envs whose guard tripped end their episode as failures (counted in ``sim_errors_total``)."""
@@ -282,13 +276,7 @@ class RetrievalEnv(VecEnv):
         sc.close_gripper(ids)
         opening = sc.gripper_state()["opening"][ids]
         close_steps = int(np.ceil((opening.max() - 2 * g.finger_radius_m) / (2 * g.closing_speed_m_s) / self._dt)) + 20
-        try:
-            sc.run_gripper(close_steps, chunk=50, env_ids=ids, only_busy=True)
-            tripped = []
-        except SimulationError as err:
-            if err.env is None:
-                raise
-            tripped = list(err.envs)
+        tripped = _tripped(lambda: sc.run_gripper(close_steps, chunk=50, env_ids=ids, only_busy=True)).tolist()
         # Lift in chunks. An env whose object touches neither finger (closed on nothing, or dropped
         # during the lift) has failed and stops there: nothing can raise its object any more.
         lifting = ids[~np.isin(ids, tripped)]
@@ -426,3 +414,15 @@ class RetrievalEnv(VecEnv):
         """Re-seed the task's generators (object and bed draws, layouts, noise)."""
         self._reseed(seed)
         self.episodes_started.zero_()
+
+
+def _tripped(run) -> np.ndarray:
+    """Call ``run`` (a scene call that steps envs); returns the envs whose guard tripped (empty if
+    none). A SimulationError that is no one env's (a lost barrier) propagates."""
+    try:
+        run()
+    except SimulationError as err:
+        if err.env is None:
+            raise
+        return np.asarray(err.envs, dtype=np.int64)
+    return np.zeros(0, dtype=np.int64)

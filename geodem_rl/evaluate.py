@@ -130,9 +130,7 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     (``layout.pose``, ``object_rolling_friction``)."""
     from tqdm.auto import tqdm
 
-    from geodem.layout import EpisodeLayout
-
-    from .config import TaskConfig, parse_objects
+    from .config import TaskConfig, parse_objects, scene_fields
     from .env import RetrievalEnv
 
     names = parse_objects(objects)
@@ -157,8 +155,7 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
             bar.update(trials * len(levels))
             continue
         cfg = TaskConfig(mode=mode, objects=(name,), num_envs=min(num_envs, trials), seed=seed + 1000 * k,
-                         physics=physics, beads=beads, layout=EpisodeLayout(pose=pose),
-                         object_rolling_friction=float(object_rolling_friction))
+                         physics=physics, beads=beads, **scene_fields(pose, object_rolling_friction))
         env = RetrievalEnv(cfg, progress=progress)
         policy = _policy(method, env, checkpoint)
         label = getattr(policy, "name", method)

@@ -193,17 +193,18 @@ def _runner_class():
     return GeoRunner
 
 
-def _make_env(phase: Phase, args, seed: int, privileged_critic: bool = False):
-    from geodem.layout import EpisodeLayout
+def _task_config(phase: Phase, args, seed: int, privileged_critic: bool = False):
+    from .config import TaskConfig, parse_objects, scene_fields, scene_options
 
-    from .config import TaskConfig, parse_objects, scene_options
+    return TaskConfig(mode=phase.name, objects=parse_objects(args.objects), num_envs=phase.num_envs, seed=seed,
+                      physics=args.physics, beads=args.beads, privileged_critic=privileged_critic,
+                      **scene_fields(**scene_options(args)))
+
+
+def _make_env(phase: Phase, args, seed: int, privileged_critic: bool = False):
     from .env import RetrievalEnv
 
-    scene = scene_options(args)
-    cfg = TaskConfig(mode=phase.name, objects=parse_objects(args.objects), num_envs=phase.num_envs, seed=seed,
-                     physics=args.physics, beads=args.beads, privileged_critic=privileged_critic,
-                     layout=EpisodeLayout(pose=scene["pose"]), object_rolling_friction=scene["object_rolling_friction"])
-    return RetrievalEnv(cfg, progress=True)
+    return RetrievalEnv(_task_config(phase, args, seed, privileged_critic), progress=True)
 
 
 def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: dict, init_from: Path | None,
@@ -349,9 +350,10 @@ def main(argv=None) -> int:
         for name in ("num_envs", "iterations", "tabletop_iterations", "beads"):
             if int(getattr(args, name)) < (0 if name == "beads" else 1):
                 raise ValueError(f"--{name.replace('_', '-')} = {getattr(args, name)} is out of range: allowed >= 1")
-        if scene_options(args)["pose"] != "stable" and args.preset in ("geotact", "geotact-granular"):
-            raise ValueError(f"--pose {args.pose} is out of range for --preset {args.preset}: allowed stable "
-                             "(largest-face is a tabletop option; the granular beds bury objects in their stable pose)")
+        from .config import validate_task
+
+        for phase in plan(args):  # every phase's task, before the first one trains (ConfigError names the field)
+            validate_task(_task_config(phase, args, args.seed))
         if args.init_from and not Path(args.init_from).is_file():
             raise ValueError(f"--init-from {args.init_from}: no such checkpoint")
         import geodem
