@@ -75,6 +75,10 @@ class TaskConfig:
         container floor and walls, applied at the clump spheres' radius (0: PHYSICS.md's default;
         0.1 resists a rolling ball like 0.1 × 5 mm / 30 mm ≈ 0.017 of its own radius). It sets the
         preset scene's ``pairs.object_wall``; a given ``scene`` keeps its own pairs.
+    travel_speed_m_s: the gripper's speed in its moves and the approach, m/s (None: the physics
+        preset's, ``fast`` 0.2, ``paper`` 0.1 = PHYSICS.md's); its rotation speed follows at the
+        preset's ratio (15 rad/s per m/s). It sets the preset scene's gripper; a given ``scene`` keeps
+        its own.
     layout.pose: how the object is set down (``stable``: lowest centre of mass, PHYSICS.md's default;
         ``largest-face``: on its largest flat face, so the tomato can stands on its end; tabletop only).
     privileged_critic: append the true state (:data:`geodem_rl.sensing.PRIVILEGED`) to the critic's
@@ -101,6 +105,7 @@ class TaskConfig:
     max_redraws: int = 20
     privileged_critic: bool = False
     object_rolling_friction: float = 0.0
+    travel_speed_m_s: float | None = None
     layout: EpisodeLayout = field(default_factory=EpisodeLayout)
     scene: SceneConfig | None = None
 
@@ -109,6 +114,9 @@ class TaskConfig:
         if self.force_threshold_n is not None:
             return float(self.force_threshold_n)
         return CALIBRATED_THRESHOLD_N[self.physics] if self.mode == "granular" else TABLETOP_THRESHOLD_N
+
+
+MAX_TRAVEL_SPEED_M_S = 0.5  # the fast preset's 0.2 m/s already launches a rolling ball
 
 
 def validate_task(cfg: TaskConfig) -> TaskConfig:
@@ -132,6 +140,9 @@ def validate_task(cfg: TaskConfig) -> TaskConfig:
     for name in ("location_noise_m", "force_noise_n", "reward_alpha", "reward_beta", "object_rolling_friction"):
         v = getattr(cfg, name)
         check(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, name, v, "a finite number >= 0")
+    v = cfg.travel_speed_m_s
+    check(v is None or (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= MAX_TRAVEL_SPEED_M_S),
+          "travel_speed_m_s", v, f"None (the preset's) or a number in (0, {MAX_TRAVEL_SPEED_M_S:g}] (m/s)")
     check(isinstance(cfg.privileged_critic, bool), "privileged_critic", cfg.privileged_critic, "True or False")
     t = cfg.force_threshold_n
     check(t is None or (isinstance(t, (int, float)) and math.isfinite(t) and t > 0), "force_threshold_n", t,
@@ -177,6 +188,10 @@ def scene_config(cfg: TaskConfig) -> SceneConfig:
             bed = BedConfig(count=cfg.beads, initial="settled", gripper_inserted=cfg.physics == "fast")
         else:
             bed = BedConfig(count=0, initial="lattice", walls=False)  # the paper's open-air tabletop
+        if cfg.travel_speed_m_s is not None:
+            ratio = grip.rotation_speed_rad_s / grip.travel_speed_m_s
+            grip = replace(grip, travel_speed_m_s=float(cfg.travel_speed_m_s),
+                           rotation_speed_rad_s=ratio * float(cfg.travel_speed_m_s))
         pairs = replace(TASK_PAIRS, object_wall=replace(TASK_PAIRS.object_wall,
                                                         rolling_friction=float(cfg.object_rolling_friction)))
         base = SceneConfig(bead=beads, bed=bed, sim=sim, gripper=grip, pairs=pairs)
@@ -200,14 +215,23 @@ def add_scene_arguments(ap) -> None:
                          "(the tomato can stands on its end; tabletop only)")
     ap.add_argument("--object-rolling-friction", type=float, default=None, metavar="MU",
                     help="rolling resistance of the object on the table/floor (cdt at the clump spheres; default 0)")
+    ap.add_argument("--travel-speed", type=float, default=None, metavar="M_S",
+                    help="the gripper's travel speed in moves and the approach, m/s (rotation follows at the "
+                         "preset's ratio; default: the preset's, fast 0.2, paper 0.1)")
 
 
 def scene_options(args) -> dict:
-    """``pose`` and ``object_rolling_friction`` from :func:`add_scene_arguments`' options (None: the default)."""
+    """``pose``, ``object_rolling_friction`` and ``travel_speed_m_s`` from :func:`add_scene_arguments`'
+    options (None: the default)."""
+    speed = getattr(args, "travel_speed", None)
     return {"pose": args.pose or "stable",
-            "object_rolling_friction": 0.0 if args.object_rolling_friction is None else float(args.object_rolling_friction)}
+            "object_rolling_friction": 0.0 if args.object_rolling_friction is None else float(args.object_rolling_friction),
+            "travel_speed_m_s": None if speed is None else float(speed)}
 
 
-def scene_fields(pose: str = "stable", object_rolling_friction: float = 0.0) -> dict:
-    """The :class:`TaskConfig` fields of the scene options (``layout`` and ``object_rolling_friction``)."""
-    return {"layout": EpisodeLayout(pose=pose), "object_rolling_friction": float(object_rolling_friction)}
+def scene_fields(pose: str = "stable", object_rolling_friction: float = 0.0,
+                 travel_speed_m_s: float | None = None) -> dict:
+    """The :class:`TaskConfig` fields of the scene options (``layout``, ``object_rolling_friction``,
+    ``travel_speed_m_s``)."""
+    return {"layout": EpisodeLayout(pose=pose), "object_rolling_friction": float(object_rolling_friction),
+            "travel_speed_m_s": None if travel_speed_m_s is None else float(travel_speed_m_s)}

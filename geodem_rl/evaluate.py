@@ -118,7 +118,7 @@ def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = No
 def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float | None = None, physics: str = "fast",
              seed: int = 0, num_envs: int = 8, checkpoint: str | None = None, noise_levels=None, beads: int = 4000,
              progress: bool = True, watch: Watch | None = None, on_object=None, resume: dict | None = None,
-             pose: str = "stable", object_rolling_friction: float = 0.0) -> dict:
+             pose: str = "stable", object_rolling_friction: float = 0.0, travel_speed_m_s: float | None = None) -> dict:
     """Evaluate ``method`` (a2g, a2g-push, oracle, checkpoint) per object; returns the JSON-ready dict
     ``{"method", "mode", "physics", "trials_per_object", "per_object", "average", ...}`` and, with
     ``noise_levels``, ``"noise_sweep": [{"force_noise_n", "average", "per_object"}…]`` (the table
@@ -126,8 +126,8 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     with the result so far (``"complete": false``), so that a long run leaves its figures behind.
     ``resume``: such a partial result of the same settings; its objects are kept, not re-run (each
     object's trials are seeded by its place in the list, so the rest come out as in one run).
-    ``pose`` / ``object_rolling_friction``: the scene options of :class:`geodem_rl.config.TaskConfig`
-    (``layout.pose``, ``object_rolling_friction``)."""
+    ``pose`` / ``object_rolling_friction`` / ``travel_speed_m_s``: the scene options of
+    :class:`geodem_rl.config.TaskConfig` (``layout.pose``, ``object_rolling_friction``, ``travel_speed_m_s``)."""
     from tqdm.auto import tqdm
 
     from .config import TaskConfig, parse_objects, scene_fields
@@ -141,7 +141,8 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     t0 = time.time()
     bar = tqdm(total=len(names) * trials * len(levels), desc=f"{method} {mode}", unit="ep", disable=not progress)
     label = method
-    scene = {"pose": pose, "object_rolling_friction": float(object_rolling_friction)}
+    scene = {"pose": pose, "object_rolling_friction": float(object_rolling_friction),
+                 "travel_speed_m_s": None if travel_speed_m_s is None else float(travel_speed_m_s)}
 
     def result(complete: bool = True) -> dict:
         return dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
@@ -155,7 +156,7 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
             bar.update(trials * len(levels))
             continue
         cfg = TaskConfig(mode=mode, objects=(name,), num_envs=min(num_envs, trials), seed=seed + 1000 * k,
-                         physics=physics, beads=beads, **scene_fields(pose, object_rolling_friction))
+                         physics=physics, beads=beads, **scene_fields(**scene))
         env = RetrievalEnv(cfg, progress=progress)
         policy = _policy(method, env, checkpoint)
         label = getattr(policy, "name", method)
@@ -182,7 +183,7 @@ def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels,
     if resume is None:
         return [dict() for _ in levels]
     want = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "seed": seed, **scene}
-    older = {"pose": "stable", "object_rolling_friction": 0.0}  # results written before these options
+    older = {"pose": "stable", "object_rolling_friction": 0.0, "travel_speed_m_s": None}  # written before these options
     for key, value in want.items():
         if resume.get(key, older.get(key)) != value:
             raise ValueError(f"resume: {key} = {resume.get(key)!r} in the partial result, but this run has {value!r}")
