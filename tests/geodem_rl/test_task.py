@@ -87,6 +87,9 @@ def test_bad_task_config_names_the_field():
         RetrievalEnv(TaskConfig(mode="granular", layout=EpisodeLayout(pose="largest-face")))
     with pytest.raises(ConfigError, match="object_rolling_friction"):
         RetrievalEnv(TaskConfig(object_rolling_friction=-0.1))
+    for bad in (0.0, -0.1, float("nan"), 0.6):
+        with pytest.raises(ConfigError, match=r"travel_speed_m_s.*\(0, 0.5\]"):
+            RetrievalEnv(TaskConfig(travel_speed_m_s=bad))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -329,6 +332,8 @@ def test_evaluate_resumes_a_partial_result(tmp_path):
     assert main(args + ["--resume"]) == 2  # other settings: refused, naming the field
     out.write_text(json.dumps(dict(partial, pose="largest-face")))
     assert main(args + ["--resume"]) == 2  # measured with the can standing: not this scene
+    out.write_text(json.dumps(dict(partial, travel_speed_m_s=0.1)))
+    assert main(args + ["--resume"]) == 2  # measured at another travel speed
     assert main(args[:-2] + ["--resume"]) == 2  # nothing to resume from
 
 
@@ -348,6 +353,30 @@ def test_scene_options_stand_the_can_on_its_end_and_resist_its_rolling():
     lying = RetrievalEnv(TaskConfig(mode="tabletop", objects=("tomato_soup_can",), num_envs=1, seed=0), progress=False)
     axis = quat_rotate(lying.scene.object_state()["q"][0], np.array([1.0, 0.0, 0.0]))
     assert abs(axis[2]) < 0.1  # by default it lies on its side
+
+
+def test_travel_speed_sets_moves_and_rotation_and_a_slower_approach_launches_the_ball_less_far():
+    """The approach pushes the ball along at the finger's speed until the first reading; at half the
+    speed it leaves at about half the speed and, under the same rolling resistance, rolls much less
+    far before it stops. Moves take twice the substeps."""
+    fast = scene_config(TaskConfig()).gripper
+    slow = scene_config(TaskConfig(travel_speed_m_s=0.1)).gripper
+    assert (fast.travel_speed_m_s, slow.travel_speed_m_s) == (0.2, 0.1)
+    assert slow.rotation_speed_rad_s == pytest.approx(fast.rotation_speed_rad_s / 2)
+    roll = {}
+    for speed in (0.2, 0.1):
+        cfg = TaskConfig(mode="tabletop", objects=("ball",), num_envs=6, seed=0, object_rolling_friction=0.1,
+                         travel_speed_m_s=speed)
+        env = RetrievalEnv(cfg, progress=False)  # placed, then pushed by the approach until the first contact
+        assert env._unit_substeps == round(0.01 / speed / env._dt)
+        st = env.scene.object_state()
+        x0 = st["x"][:, :2].copy()
+        assert np.median(np.linalg.norm(st["v"][:, :2], axis=1)) == pytest.approx(speed, rel=0.2)
+        env.scene.step(int(1.5 / env._dt))  # 1.5 s: the pushed ball rolls to a stop
+        st = env.scene.object_state()
+        assert np.abs(st["v"]).max() < 1e-3
+        roll[speed] = np.linalg.norm(st["x"][:, :2] - x0, axis=1).sum()
+    assert roll[0.1] < 0.5 * roll[0.2], roll
 
 
 def test_table_layouts_of_long_objects_start_clear_of_fingers_and_walls():
