@@ -220,18 +220,23 @@ def add_scene_arguments(ap) -> None:
                          "preset's ratio; default: the preset's, fast 0.2, paper 0.1)")
 
 
-def scene_options(args) -> dict:
-    """``pose``, ``object_rolling_friction`` and ``travel_speed_m_s`` from :func:`add_scene_arguments`'
-    options (None: the default)."""
-    speed = getattr(args, "travel_speed", None)
-    return {"pose": args.pose or "stable",
-            "object_rolling_friction": 0.0 if args.object_rolling_friction is None else float(args.object_rolling_friction),
-            "travel_speed_m_s": None if speed is None else float(speed)}
-
-
-def scene_fields(pose: str = "stable", object_rolling_friction: float = 0.0,
+def scene_record(pose: str = "stable", object_rolling_friction: float = 0.0,
                  travel_speed_m_s: float | None = None) -> dict:
-    """The :class:`TaskConfig` fields of the scene options (``layout``, ``object_rolling_friction``,
-    ``travel_speed_m_s``)."""
-    return {"layout": EpisodeLayout(pose=pose), "object_rolling_friction": float(object_rolling_friction),
+    """The scene options as results record them (``pose``, ``object_rolling_friction``,
+    ``travel_speed_m_s``); the defaults are PHYSICS.md's scene at the preset's speed."""
+    return {"pose": pose, "object_rolling_friction": float(object_rolling_friction),
             "travel_speed_m_s": None if travel_speed_m_s is None else float(travel_speed_m_s)}
+
+
+def scene_options(args) -> dict:
+    """:func:`scene_record` of :func:`add_scene_arguments`' options (None: the default)."""
+    return scene_record(args.pose or "stable",
+                        0.0 if args.object_rolling_friction is None else args.object_rolling_friction,
+                        args.travel_speed)
+
+
+def scene_fields(**options) -> dict:
+    """The :class:`TaskConfig` fields (``layout``, ``object_rolling_friction``, ``travel_speed_m_s``) of
+    the scene options (keywords of :func:`scene_record`)."""
+    record = scene_record(**options)
+    return {"layout": EpisodeLayout(pose=record.pop("pose")), **record}

@@ -130,7 +130,7 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     :class:`geodem_rl.config.TaskConfig` (``layout.pose``, ``object_rolling_friction``, ``travel_speed_m_s``)."""
     from tqdm.auto import tqdm
 
-    from .config import TaskConfig, parse_objects, scene_fields
+    from .config import TaskConfig, parse_objects, scene_fields, scene_record
     from .env import RetrievalEnv
 
     names = parse_objects(objects)
@@ -141,8 +141,7 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     t0 = time.time()
     bar = tqdm(total=len(names) * trials * len(levels), desc=f"{method} {mode}", unit="ep", disable=not progress)
     label = method
-    scene = {"pose": pose, "object_rolling_friction": float(object_rolling_friction),
-                 "travel_speed_m_s": None if travel_speed_m_s is None else float(travel_speed_m_s)}
+    scene = scene_record(pose, object_rolling_friction, travel_speed_m_s)
 
     def result(complete: bool = True) -> dict:
         return dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
@@ -183,7 +182,9 @@ def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels,
     if resume is None:
         return [dict() for _ in levels]
     want = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "seed": seed, **scene}
-    older = {"pose": "stable", "object_rolling_friction": 0.0, "travel_speed_m_s": None}  # written before these options
+    from .config import scene_record
+
+    older = scene_record()  # results written before the scene options: PHYSICS.md's scene
     for key, value in want.items():
         if resume.get(key, older.get(key)) != value:
             raise ValueError(f"resume: {key} = {resume.get(key)!r} in the partial result, but this run has {value!r}")
