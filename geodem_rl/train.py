@@ -67,10 +67,16 @@ PPO_DEFAULTS = {
     # actor worth keeping (--init-from a geodem_rl.distill student, whose critic is untrained) is
     # otherwise first steered by the advantages of a critic that knows nothing yet
     "critic_warmup_iterations": 0,
+    # the rewards PPO learns from are the task's (paper units: 800 on success) times this. The critic
+    # starts near 0 and moves by about the learning rate per update, so at rsl-rl's adaptive rates
+    # (1e-5 to 3e-4 here) it never reaches returns of ~800: with 1 its value loss stays above the
+    # returns' own variance. The policy's optimum does not change with the scale; the logged
+    # Train/mean_reward is in scaled units, Episode/success is not
+    "reward_scale": 1.0,
 }
 _RUNNER_KEYS = ("num_steps_per_env", "save_interval")
 _MODEL_KEYS = ("obs_normalization",)
-_OWN_KEYS = ("mirror_augmentation", "privileged_critic", "critic_warmup_iterations")
+_OWN_KEYS = ("mirror_augmentation", "privileged_critic", "critic_warmup_iterations", "reward_scale")
 
 PRESETS = ("geotact-tabletop", "geotact-granular", "geotact")
 
@@ -207,6 +213,20 @@ def _make_env(phase: Phase, args, seed: int, privileged_critic: bool = False):
     return RetrievalEnv(_task_config(phase, args, seed, privileged_critic), progress=True)
 
 
+def scale_rewards(env, scale: float) -> None:
+    """Wrap ``env.step`` so that the rewards it returns are multiplied by ``scale`` (what PPO learns
+    from; the task itself keeps the paper's units)."""
+    if scale == 1.0:
+        return
+    step = env.step
+
+    def scaled(actions):
+        obs, rew, done, extras = step(actions)
+        return obs, rew * scale, done, extras
+
+    env.step = scaled
+
+
 def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: dict, init_from: Path | None,
               resume_from: Path | None, run_dir: Path, seed: int, phase_start: int | None = None) -> None:
     """Train one phase over iterations [first, end): from ``resume_from`` (weights, optimiser and
@@ -219,6 +239,7 @@ def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: di
     np.random.seed(seed)
     env = _make_env(phase, args, seed, bool(ppo.get("privileged_critic")))
     log.attach(env, phase.name)
+    scale_rewards(env, float(ppo["reward_scale"]))
     cfg = train_cfg(ppo)
     runner = _runner_class()(env, copy.deepcopy(cfg), log_dir=str(run_dir / phase.name), device="cpu")
     runner.geo_infos = {"obs_dim": env.num_obs, "actor_cfg": cfg["actor"], "phase": phase.name,
@@ -306,6 +327,8 @@ def _ppo_overrides(items) -> dict:
         out[key] = (value.lower() in ("1", "true", "yes")) if kind is bool else kind(value)
         if key == "critic_warmup_iterations" and out[key] < 0:
             raise ValueError(f"--ppo {item!r} is out of range: allowed critic_warmup_iterations >= 0")
+        if key == "reward_scale" and not 0.0 < out[key] < float("inf"):
+            raise ValueError(f"--ppo {item!r} is out of range: allowed 0 < reward_scale < inf")
     return out
 
 

@@ -262,3 +262,20 @@ def test_mirror_swaps_the_fingers_like_the_reflected_scene():
     both, both_acts = mirror_augment(None, TensorDict({"policy": obs, "critic": obs}, batch_size=[5]), acts[:1].repeat(5, 1))
     assert both.batch_size[0] == 10 and torch.equal(both["critic"][5:], mirror_observations(obs))
     assert torch.equal(both_acts[5:], mirror_actions(acts[:1].repeat(5, 1)))
+
+
+def test_reward_scale_multiplies_what_ppo_learns_from_and_bad_scales_are_refused(capsys):
+    from geodem_rl.train import main, scale_rewards
+
+    class Env:
+        def step(self, actions):
+            return "obs", torch.tensor([800.0, -2.5]), torch.tensor([True, False]), {"success": torch.tensor([1.0, 0.0])}
+
+    env = Env()
+    scale_rewards(env, 0.01)
+    obs, rew, done, extras = env.step(None)
+    assert torch.allclose(rew, torch.tensor([8.0, -0.025]))
+    assert extras["success"].tolist() == [1.0, 0.0]  # the episode statistics keep the task's units
+    for bad in ("0", "-1", "nan", "inf"):
+        assert main(["--preset", "geotact-tabletop", "--objects", "cube", "--ppo", f"reward_scale={bad}"]) == 2
+        assert "reward_scale" in capsys.readouterr().err
