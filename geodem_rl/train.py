@@ -332,8 +332,10 @@ def _ppo_overrides(items) -> dict:
     return out
 
 
-def main(argv=None) -> int:
-    from .config import add_scene_arguments, scene_options
+def parse_args(argv=None) -> argparse.Namespace:
+    """The command's settings: the CLI's, then (with ``--resume``) the killed run's ``run.json`` for
+    every option not given again, then the defaults (the README's main job when no preset is given)."""
+    from .config import add_scene_arguments
 
     ap = argparse.ArgumentParser(description="Train the GEOTACT policy with PPO (rsl-rl-lib).")
     ap.add_argument("--preset", choices=PRESETS, default=None)
@@ -343,8 +345,8 @@ def main(argv=None) -> int:
     ap.add_argument("--iterations", type=int, default=None, help="PPO iterations (of the granular phase for geotact)")
     ap.add_argument("--tabletop-iterations", type=int, default=None, help="pre-training iterations of geotact")
     ap.add_argument("--init-from", default=None, help="geotact: fine-tune this checkpoint in granular media")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--physics", choices=["paper", "fast"], default="fast")
+    ap.add_argument("--seed", type=int, default=None, help="default 0")
+    ap.add_argument("--physics", choices=["paper", "fast"], default=None, help="default fast")
     ap.add_argument("--beads", type=int, default=None, help="beads per env in granular media (default 4000)")
     add_scene_arguments(ap)
     ap.add_argument("--run-dir", default=None)
@@ -365,9 +367,16 @@ def main(argv=None) -> int:
     defaults = MAIN_JOB if main_job else {"objects": "train", "num_envs": 64, "iterations": 100,
                                           "tabletop_iterations": 100, "beads": 4000, "eval_trials": 0,
                                           "run_dir": "runs/" + (args.preset or "main"), "granular_num_envs": None}
-    for key, value in defaults.items():
+    for key, value in {"seed": 0, "physics": "fast", **defaults}.items():
         if getattr(args, key, None) is None:
             setattr(args, key, value)
+    return args
+
+
+def main(argv=None) -> int:
+    from .config import scene_options
+
+    args = parse_args(argv)
     try:
         args.ppo = _ppo_overrides(args.ppo)
         for name in ("num_envs", "iterations", "tabletop_iterations", "beads"):

@@ -3,6 +3,7 @@ training runs (resume, checkpoint evaluation, the gym view with a trained policy
 
 import csv
 import itertools
+import json
 
 import numpy as np
 import pytest
@@ -130,6 +131,26 @@ def test_resume_continues_iterations_optimizer_and_episode_log(tmp_path):
     # a second run into the same folder without --resume is refused
     assert main(["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--iterations", "1",
                  "--run-dir", str(run)]) == 2
+
+
+def test_resume_keeps_the_killed_runs_seed_and_physics(tmp_path):
+    """Options not given again on --resume are the run's own (run.json), not the CLI's defaults."""
+    from geodem_rl.train import main, parse_args
+
+    run = tmp_path / "run"
+    common = ["--run-dir", str(run), "--ppo", "num_steps_per_env=2", "save_interval=1"]
+    assert main(["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--iterations", "1",
+                 "--seed", "3", *common]) == 0
+    assert main(["--iterations", "2", "--resume", *common]) == 0
+    saved = json.loads((run / "run.json").read_text())
+    assert (saved["seed"], saved["physics"], saved["resume"], saved["iterations"]) == (3, "fast", True, 2)
+    assert torch.load(run / "tabletop" / "model_1.pt", weights_only=False)["iter"] == 1
+    # a run made with the paper's physics resumes with it; an option given again wins
+    (run / "run.json").write_text(json.dumps(dict(saved, physics="paper", seed=5)))
+    args = parse_args(["--run-dir", str(run), "--resume"])
+    assert (args.physics, args.seed, args.preset, args.num_envs) == ("paper", 5, "geotact-tabletop", 2)
+    assert parse_args(["--run-dir", str(run), "--resume", "--seed", "0"]).seed == 0
+    assert parse_args(["--preset", "geotact-tabletop"]).seed == 0  # no resume: the defaults
 
 
 def test_a_privileged_critic_trains_and_its_policy_still_reads_touch_only(tmp_path):
