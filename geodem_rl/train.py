@@ -227,6 +227,17 @@ def scale_rewards(env, scale: float) -> None:
     env.step = scaled
 
 
+def stream_seed(seed: int, first: int, phase_start: int) -> int:
+    """The seed of a phase's task and torch draws when it trains from iteration ``first``: the
+    phase's own ``seed`` from its start, and a fresh stream derived from (seed, first) when a killed
+    run resumes mid-phase, so the resumed run draws new objects, poses, beds and noise instead of
+    replaying the ones its phase began with. (The bed bank keeps the phase's seed, so a resumed
+    granular run reuses its cached beds.)"""
+    if first == phase_start:
+        return seed
+    return int(np.random.SeedSequence([seed, first]).generate_state(1)[0])
+
+
 def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: dict, init_from: Path | None,
               resume_from: Path | None, run_dir: Path, seed: int, phase_start: int | None = None) -> None:
     """Train one phase over iterations [first, end): from ``resume_from`` (weights, optimiser and
@@ -235,9 +246,14 @@ def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: di
     train the critic only."""
     import torch
 
-    torch.manual_seed(seed)
-    np.random.seed(seed)
-    env = _make_env(phase, args, seed, bool(ppo.get("privileged_critic")))
+    start = first if phase_start is None else phase_start
+    draws = stream_seed(seed, first, start)
+    torch.manual_seed(draws)
+    np.random.seed(draws)
+    env = _make_env(phase, args, seed, bool(ppo.get("privileged_critic")))  # the phase's seed: its bed bank
+    if first != start:
+        env.seed(draws)
+        env.reset()
     log.attach(env, phase.name)
     scale_rewards(env, float(ppo["reward_scale"]))
     cfg = train_cfg(ppo)
@@ -250,7 +266,6 @@ def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: di
     elif init_from is not None:
         runner.load(str(init_from), load_cfg={"actor": True, "critic": True, "optimizer": False, "iteration": False})
     runner.current_learning_iteration = first
-    start = first if phase_start is None else phase_start
     warm = max(0, min(end, start + int(ppo["critic_warmup_iterations"])) - first)
     if warm:
         actor = runner.alg.get_policy()

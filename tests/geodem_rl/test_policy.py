@@ -133,15 +133,28 @@ def test_resume_continues_iterations_optimizer_and_episode_log(tmp_path):
                  "--run-dir", str(run)]) == 2
 
 
-def test_resume_keeps_the_killed_runs_seed_and_physics(tmp_path):
-    """Options not given again on --resume are the run's own (run.json), not the CLI's defaults."""
+def test_resume_keeps_the_killed_runs_seed_and_physics(tmp_path, monkeypatch):
+    """Options not given again on --resume are the run's own (run.json), not the CLI's defaults;
+    the resumed run draws fresh episode layouts instead of replaying the ones the run began with."""
+    from geodem_rl.env import RetrievalEnv
     from geodem_rl.train import main, parse_args
 
+    drawn, draw = [], RetrievalEnv._draw
+
+    def spy(self, e):  # every episode layout the task draws: the object's (x, y)
+        draw(self, e)
+        drawn.append(tuple(np.round(self.scene.object_state()["x"][e, :2], 6)))
+
+    monkeypatch.setattr(RetrievalEnv, "_draw", spy)
     run = tmp_path / "run"
     common = ["--run-dir", str(run), "--ppo", "num_steps_per_env=2", "save_interval=1"]
     assert main(["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--iterations", "1",
                  "--seed", "3", *common]) == 0
+    fresh, drawn[:] = drawn[:], []
     assert main(["--iterations", "2", "--resume", *common]) == 0
+    # the env is built with the run's seed (2 layouts, replaced at once), then re-seeded for iteration 1
+    assert drawn[:2] == fresh[:2] and len(drawn) >= 4
+    assert set(drawn[2:4]).isdisjoint(fresh)
     saved = json.loads((run / "run.json").read_text())
     assert (saved["seed"], saved["physics"], saved["resume"], saved["iterations"]) == (3, "fast", True, 2)
     assert torch.load(run / "tabletop" / "model_1.pt", weights_only=False)["iter"] == 1
