@@ -17,7 +17,8 @@ phase, env steps so far, success, length — the training curve's data) and ``ru
 command's settings, read back by ``--resume``). The latest checkpoint is the newest ``.pt`` in the
 run directory or one folder below. ``--resume`` reloads it (weights, optimiser state, iteration) and
 trims ``episodes.csv`` back to it, so a killed run continues exactly where its last checkpoint left
-it; checkpoints are written every ``save_interval`` iterations (default 5).
+it, with task draws seeded from (seed, iteration) (:func:`stream_seed`); checkpoints are written
+every ``save_interval`` iterations (default 5).
 
 PPO hyper-parameters are in :data:`PPO_DEFAULTS` (override with ``--ppo KEY=VALUE``); the policy
 (arctan MLPs, multi-categorical actions) is in :mod:`geodem_rl.policy`.
