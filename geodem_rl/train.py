@@ -228,14 +228,11 @@ def scale_rewards(env, scale: float) -> None:
     env.step = scaled
 
 
-def stream_seed(seed: int, first: int, phase_start: int) -> int:
-    """The seed of a phase's task and torch draws when it trains from iteration ``first``: the
-    phase's own ``seed`` from its start, and a fresh stream derived from (seed, first) when a killed
-    run resumes mid-phase, so the resumed run draws new objects, poses, beds and noise instead of
-    replaying the ones its phase began with. (The bed bank keeps the phase's seed, so a resumed
-    granular run reuses its cached beds.)"""
-    if first == phase_start:
-        return seed
+def stream_seed(seed: int, first: int) -> int:
+    """The seed of the task and torch draws of a phase (seeded ``seed``) that a killed run resumes
+    at iteration ``first``: a fresh stream derived from (seed, first), so the resumed run draws new
+    objects, poses, beds and noise instead of replaying the ones its phase began with. (The bed
+    bank keeps the phase's seed, so a resumed granular run reuses its cached beds.)"""
     return int(np.random.SeedSequence([seed, first]).generate_state(1)[0])
 
 
@@ -248,11 +245,12 @@ def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: di
     import torch
 
     start = first if phase_start is None else phase_start
-    draws = stream_seed(seed, first, start)
+    resumed = first != start
+    draws = stream_seed(seed, first) if resumed else seed
     torch.manual_seed(draws)
     np.random.seed(draws)
     env = _make_env(phase, args, seed, bool(ppo.get("privileged_critic")))  # the phase's seed: its bed bank
-    if first != start:
+    if resumed:
         env.seed(draws)
         env.reset()
     log.attach(env, phase.name)
