@@ -12,6 +12,10 @@
   about the gripper's start line (world y → −y), which swaps the fingers, flips dy and dθ.
 - :func:`load_policy` — a deterministic (arg-max) policy from a ``model_<iter>.pt`` written by
   :mod:`geodem_rl.train`, callable on observations (E, 160) → actions (E, 4).
+- :func:`export_policy` — the weights of a checkpoint without its optimiser state (a third of the
+  file), small enough to commit: ``python -m geodem_rl.policy export SRC DST``. The export evaluates
+  (``evaluate --method checkpoint``) and fine-tunes (``train --init-from``) like its source; it does
+  not ``--resume`` (no optimiser state).
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ HIDDEN_DIMS = (256, 256, 256, 256)  # + the output layer = 5 linear layers
 GRASP_PROB = 0.1  # initial probability of G = 1 per step (an untrained policy pushes ~10 steps first)
 
 __all__ = ["NVEC", "HIDDEN_DIMS", "MultiCategorical", "ArctanMLPModel", "Arctan", "actor_cfg", "critic_cfg",
-           "mirror_observations", "mirror_actions", "mirror_augment", "build_model", "load_policy"]
+           "mirror_observations", "mirror_actions", "mirror_augment", "build_model", "load_policy", "export_policy"]
 
 
 class Arctan(nn.Module):
@@ -256,3 +260,39 @@ def load_policy(path: str, env=None) -> _Deterministic:
     actor = build_model(infos.get("actor_cfg") or actor_cfg(), obs_dim)
     actor.load_state_dict(saved["actor_state_dict"])
     return _Deterministic(actor, str(infos.get("preset") or "checkpoint"))
+
+
+def export_policy(src: str, dst: str) -> dict:
+    """Write ``src``'s actor and critic weights, iteration and infos to ``dst``, without the
+    optimiser state; returns the infos written (with ``exported_from``, the source's file name)."""
+    from pathlib import Path
+
+    load_policy(src)  # the same checks (exists, is a geodem_rl.train checkpoint) and messages
+    saved = torch.load(src, map_location="cpu", weights_only=False)
+    infos = dict(saved.get("infos") or {}, exported_from=Path(src).name)
+    out = {k: saved[k] for k in ("actor_state_dict", "critic_state_dict", "iter") if k in saved}
+    Path(dst).parent.mkdir(parents=True, exist_ok=True)
+    torch.save(dict(out, infos=infos), dst)
+    return infos
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Policy files: export a checkpoint's weights without its optimiser state.")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    ex = sub.add_parser("export", help="SRC (a model_<iter>.pt of geodem_rl.train) -> DST, weights only")
+    ex.add_argument("src")
+    ex.add_argument("dst")
+    args = ap.parse_args(argv)
+    try:
+        infos = export_policy(args.src, args.dst)
+    except ValueError as exc:
+        print(f"error: {exc}")
+        return 2
+    print(f"wrote {args.dst} ({infos.get('preset')}, {infos.get('env_steps')} env steps)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

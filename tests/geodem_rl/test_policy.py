@@ -199,6 +199,35 @@ def test_trained_checkpoint_drives_evaluate_and_the_gym_view(tmp_path):
         load_policy(str(tmp_path / "missing.pt"))
 
 
+def test_an_exported_policy_acts_and_fine_tunes_like_its_checkpoint(tmp_path):
+    """The committed form of a policy: weights without the optimiser state, the same arg-max actions,
+    and a fine-tuning start (``--init-from``) whose first weights are the export's."""
+    from geodem_rl.policy import export_policy
+    from geodem_rl.policy import main as policy_main
+    from geodem_rl.train import main as train_main
+
+    run = _train(tmp_path, iterations=1)
+    ckpt = run / "tabletop" / "model_0.pt"
+    out = tmp_path / "policies" / "cube.pt"
+    assert policy_main(["export", str(ckpt), str(out)]) == 0
+    saved, full = torch.load(out, weights_only=False), torch.load(ckpt, weights_only=False)
+    assert "optimizer_state_dict" not in saved and "optimizer_state_dict" in full
+    assert out.stat().st_size < 0.5 * ckpt.stat().st_size
+    assert saved["infos"]["exported_from"] == "model_0.pt" and saved["infos"]["obs_dim"] == 160
+    obs = torch.randn(64, 160, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(load_policy(str(out))(obs), load_policy(str(ckpt))(obs))
+    # fine-tuning from the export starts from its weights: with a learning rate of 0 they stay
+    ft = tmp_path / "ft"
+    assert train_main(["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--iterations", "1",
+                       "--run-dir", str(ft), "--init-from", str(out), "--ppo", "num_steps_per_env=2",
+                       "learning_rate=0", "schedule=fixed"]) == 0
+    tuned = torch.load(ft / "tabletop" / "model_0.pt", weights_only=False)
+    for key, w in saved["actor_state_dict"].items():
+        if "normalizer" not in key:  # the observation statistics go on counting
+            assert torch.equal(tuned["actor_state_dict"][key], w), key
+    assert policy_main(["export", str(tmp_path / "missing.pt"), str(out)]) == 2
+
+
 def test_running_success_and_training_curve_plot(tmp_path):
     from geodem_rl.plots import main as plots_main
     from geodem_rl.plots import running_success
