@@ -81,6 +81,9 @@ class TaskConfig:
         its own.
     layout.pose: how the object is set down (``stable``: lowest centre of mass, PHYSICS.md's default;
         ``largest-face``: on its largest flat face, so the tomato can stands on its end; tabletop only).
+    draw_seed: seed of the task's own draws (objects, layouts, bank beds, noise); None: ``seed``. The
+        scene and the bed bank keep ``seed``, so a resumed training run draws a fresh stream on the
+        same banked beds.
     privileged_critic: append the true state (:data:`geodem_rl.sensing.PRIVILEGED`) to the critic's
     observation (an asymmetric actor-critic; the policy's observation is unchanged).
     """
@@ -89,6 +92,7 @@ class TaskConfig:
     objects: tuple[str, ...] = ("cube",)
     num_envs: int = 1
     seed: int = 0
+    draw_seed: int | None = None
     physics: str = "fast"
     beads: int = 4000
     history: int = 10
@@ -133,6 +137,9 @@ def validate_task(cfg: TaskConfig) -> TaskConfig:
                      ("max_redraws", 1), ("beads", 1)):
         v = getattr(cfg, name)
         check(isinstance(v, int) and not isinstance(v, bool) and v >= lo, name, v, f"an integer >= {lo}")
+    d = cfg.draw_seed
+    check(d is None or (isinstance(d, int) and not isinstance(d, bool) and d >= 0), "draw_seed", d,
+          "None (the seed's) or an integer >= 0")
     check(cfg.layout.pose in POSES, "layout.pose", cfg.layout.pose, " or ".join(POSES))
     # the banked beds bury each object in its stable pose, under a bed PHYSICS.md sizes for that pose
     check(cfg.mode == "tabletop" or cfg.layout.pose == "stable", "layout.pose", cfg.layout.pose,

@@ -75,7 +75,7 @@ class RetrievalEnv(VecEnv):
         margin = 0.0 if bed.walls else TABLE_MARGIN_M
         self._lo = np.array([-margin, -margin])
         self._hi = np.array([bed.container_x_m + margin, bed.container_y_m + margin])
-        self._reseed(cfg.seed)
+        self._reseed(cfg.seed if cfg.draw_seed is None else cfg.draw_seed)
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
         self.history = History(self.num_envs, cfg.history)
         self.paused = torch.zeros(self.num_envs, dtype=torch.bool)

@@ -200,18 +200,18 @@ def _runner_class():
     return GeoRunner
 
 
-def _task_config(phase: Phase, args, seed: int, privileged_critic: bool = False):
+def _task_config(phase: Phase, args, seed: int, privileged_critic: bool = False, draw_seed: int | None = None):
     from .config import TaskConfig, parse_objects, scene_fields, scene_options
 
     return TaskConfig(mode=phase.name, objects=parse_objects(args.objects), num_envs=phase.num_envs, seed=seed,
-                      physics=args.physics, beads=args.beads, privileged_critic=privileged_critic,
+                      draw_seed=draw_seed, physics=args.physics, beads=args.beads, privileged_critic=privileged_critic,
                       **scene_fields(**scene_options(args)))
 
 
-def _make_env(phase: Phase, args, seed: int, privileged_critic: bool = False):
+def _make_env(phase: Phase, args, seed: int, privileged_critic: bool = False, draw_seed: int | None = None):
     from .env import RetrievalEnv
 
-    return RetrievalEnv(_task_config(phase, args, seed, privileged_critic), progress=True)
+    return RetrievalEnv(_task_config(phase, args, seed, privileged_critic, draw_seed), progress=True)
 
 
 def scale_rewards(env, scale: float) -> None:
@@ -249,10 +249,8 @@ def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: di
     draws = stream_seed(seed, first) if resumed else seed
     torch.manual_seed(draws)
     np.random.seed(draws)
-    env = _make_env(phase, args, seed, bool(ppo.get("privileged_critic")))  # the phase's seed: its bed bank
-    if resumed:
-        env.seed(draws)
-        env.reset()
+    # the scene and bed bank keep the phase's seed (a resumed run reuses its cached beds); the draws follow `draws`
+    env = _make_env(phase, args, seed, bool(ppo.get("privileged_critic")), draws if resumed else None)
     log.attach(env, phase.name)
     scale_rewards(env, float(ppo["reward_scale"]))
     cfg = train_cfg(ppo)

@@ -152,9 +152,8 @@ def test_resume_keeps_the_killed_runs_seed_and_physics(tmp_path, monkeypatch):
                  "--seed", "3", *common]) == 0
     fresh, drawn[:] = drawn[:], []
     assert main(["--iterations", "2", "--resume", *common]) == 0
-    # the env is built with the run's seed (2 layouts, replaced at once), then re-seeded for iteration 1
-    assert drawn[:2] == fresh[:2] and len(drawn) >= 4
-    assert set(drawn[2:4]).isdisjoint(fresh)
+    # the resumed env keeps the run's scene and draws its first layouts from iteration 1's stream
+    assert len(drawn) >= 2 and set(drawn).isdisjoint(fresh)
     saved = json.loads((run / "run.json").read_text())
     assert (saved["seed"], saved["physics"], saved["resume"], saved["iterations"]) == (3, "fast", True, 2)
     assert torch.load(run / "tabletop" / "model_1.pt", weights_only=False)["iter"] == 1

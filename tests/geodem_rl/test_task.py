@@ -90,6 +90,20 @@ def test_bad_task_config_names_the_field():
     for bad in (0.0, -0.1, float("nan"), 0.6):
         with pytest.raises(ConfigError, match=r"travel_speed_m_s.*\(0, 0.5\]"):
             RetrievalEnv(TaskConfig(travel_speed_m_s=bad))
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ConfigError, match="draw_seed.*integer >= 0"):
+            RetrievalEnv(TaskConfig(draw_seed=bad))
+
+
+def test_draw_seed_sets_the_layouts_and_leaves_the_scene_seed():
+    def layouts(**kw):
+        env = RetrievalEnv(TaskConfig(objects=("cube", "ball"), num_envs=3, **kw), progress=False)
+        return env.scene.config.sim.seed, np.round(env.scene.object_state()["x"][:, :2], 6).tolist()
+
+    seed0, own = layouts(seed=0)
+    seed_kept, drawn = layouts(seed=0, draw_seed=7)
+    assert seed_kept == seed0 == 0 and drawn != own
+    assert drawn == layouts(seed=7)[1]
 
 
 # ------------------------------------------------------------------------------------------------
