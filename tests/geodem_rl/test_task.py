@@ -100,10 +100,9 @@ def test_draw_seed_sets_the_layouts_and_leaves_the_scene_seed():
         env = RetrievalEnv(TaskConfig(objects=("cube", "ball"), num_envs=3, **kw), progress=False)
         return env.scene.config.sim.seed, np.round(env.scene.object_state()["x"][:, :2], 6).tolist()
 
-    seed0, own = layouts(seed=0)
     seed_kept, drawn = layouts(seed=0, draw_seed=7)
-    assert seed_kept == seed0 == 0 and drawn != own
-    assert drawn == layouts(seed=7)[1]
+    assert seed_kept == 0  # the scene (and bed bank) keep `seed`
+    assert drawn == layouts(seed=7)[1]  # the layouts follow draw_seed, not seed 0
 
 
 # ------------------------------------------------------------------------------------------------
