@@ -243,23 +243,35 @@ class _Deterministic:
             return self.actor(TensorDict({"policy": obs}, batch_size=[obs.shape[0]]))
 
 
-def load_policy(path: str, env=None) -> _Deterministic:
-    """The deterministic policy of a checkpoint written by :mod:`geodem_rl.train` (``model_<iter>.pt``)."""
+def _read_checkpoint(path: str) -> dict:
+    """A ``model_<iter>.pt`` of :mod:`geodem_rl.train` (or its export), read on the CPU and checked."""
     from pathlib import Path
 
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"checkpoint {path} does not exist: allowed a model_<iter>.pt written by geodem_rl.train")
     saved = torch.load(p, map_location="cpu", weights_only=False)
-    infos = saved.get("infos") or {}
-    if "actor_state_dict" not in saved or "obs_dim" not in infos:
+    if "actor_state_dict" not in saved or "obs_dim" not in (saved.get("infos") or {}):
         raise ValueError(f"checkpoint {path} is not a geodem_rl.train checkpoint (no actor state or obs_dim)")
+    return saved
+
+
+def _actor(saved: dict) -> ArctanMLPModel:
+    """The actor of a checkpoint read by :func:`_read_checkpoint`, with its weights loaded."""
+    infos = saved["infos"]
+    actor = build_model(infos.get("actor_cfg") or actor_cfg(), int(infos["obs_dim"]))
+    actor.load_state_dict(saved["actor_state_dict"])
+    return actor
+
+
+def load_policy(path: str, env=None) -> _Deterministic:
+    """The deterministic policy of a checkpoint written by :mod:`geodem_rl.train` (``model_<iter>.pt``)."""
+    saved = _read_checkpoint(path)
+    infos = saved["infos"]
     obs_dim = int(infos["obs_dim"])
     if env is not None and getattr(env, "num_obs", obs_dim) != obs_dim:
         raise ValueError(f"checkpoint {path} expects {obs_dim} observations; the env gives {env.num_obs}")
-    actor = build_model(infos.get("actor_cfg") or actor_cfg(), obs_dim)
-    actor.load_state_dict(saved["actor_state_dict"])
-    return _Deterministic(actor, str(infos.get("preset") or "checkpoint"))
+    return _Deterministic(_actor(saved), str(infos.get("preset") or "checkpoint"))
 
 
 def export_policy(src: str, dst: str) -> dict:
@@ -267,9 +279,9 @@ def export_policy(src: str, dst: str) -> dict:
     optimiser state; returns the infos written (with ``exported_from``, the source's file name)."""
     from pathlib import Path
 
-    load_policy(src)  # the same checks (exists, is a geodem_rl.train checkpoint) and messages
-    saved = torch.load(src, map_location="cpu", weights_only=False)
-    infos = dict(saved.get("infos") or {}, exported_from=Path(src).name)
+    saved = _read_checkpoint(src)
+    _actor(saved)  # the actor weights load, as evaluate will load them
+    infos = dict(saved["infos"], exported_from=Path(src).name)
     out = {k: saved[k] for k in ("actor_state_dict", "critic_state_dict", "iter") if k in saved}
     Path(dst).parent.mkdir(parents=True, exist_ok=True)
     torch.save(dict(out, infos=infos), dst)
