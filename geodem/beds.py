@@ -20,8 +20,9 @@ from .config import BedConfig, GripperConfig, SceneConfig, config_hash, lattice_
 
 __all__ = ["PHYSICS_VERSION", "lattice_positions", "near_points", "bed_seed", "cache_dir", "BedBank"]
 
-# Bump whenever the contact law, the integrator or the bed construction changes.
-PHYSICS_VERSION = 5
+# Bump whenever the contact law, the integrator or the bed construction changes (6: half contact
+# lists, which sum each bead's forces to a different round-off).
+PHYSICS_VERSION = 6
 
 
 def lattice_positions(bed: BedConfig, rng: np.random.Generator, exclude=None) -> np.ndarray:
@@ -82,7 +83,7 @@ def _bank_key(cfg: SceneConfig) -> str:
     from .layout import EpisodeLayout
 
     sim = cfg.sim
-    physics = (sim.dt_s, sim.gravity_m_s2, sim.skin_fraction, sim.max_neighbors, sim.bead_rotation)
+    physics = (sim.dt_s, sim.gravity_m_s2, sim.skin_fraction, sim.max_neighbors, sim.bead_rotation, sim.contact_lists)
     parts = [cfg.bead, cfg.wall, replace(cfg.bed, initial="lattice"), physics, sim.seed, PHYSICS_VERSION]
     if cfg.objects.shapes or cfg.gripper.enabled:
         default = GripperConfig()

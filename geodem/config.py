@@ -90,6 +90,10 @@ class SimConfig:
     # guard: overlap above this fraction of r stops the run (a kinematic finger pressing 20–40 N
     # through one softened bead reaches 0.3–0.45 r, which is still a valid contact)
     max_overlap_fraction: float = 0.5
+    # bead–bead contacts: "half" evaluates each pair once (the lower bead index owns it and its
+    # tangential history; each bead then sums its pairs in list order), "full" evaluates it from
+    # both beads (the reference); both give the same forces, bit for bit on CPU
+    contact_lists: str = "half"
 
 
 @dataclass(frozen=True)
@@ -273,6 +277,7 @@ def _validate_sim(sim: SimConfig) -> None:
     _check(_finite(sim.dt_safety) and 0 < sim.dt_safety <= 1.0, "sim.dt_safety", sim.dt_safety, "(0, 1]")
     _check(_finite(sim.skin_fraction) and 0 < sim.skin_fraction <= 1.0, "sim.skin_fraction", sim.skin_fraction, "(0, 1] of the bead diameter")
     _integer("sim.max_neighbors", sim.max_neighbors, 1, 128)
+    _check(sim.contact_lists in ("half", "full"), "sim.contact_lists", sim.contact_lists, "'half' or 'full'")
     _positive("sim.max_speed_m_s", sim.max_speed_m_s)
     _check(
         _finite(sim.max_overlap_fraction) and 0 < sim.max_overlap_fraction <= 1.0,

@@ -20,7 +20,7 @@ import taichi as ti
 
 from .config import MaterialConfig
 
-__all__ = ["PairLaw", "pair_law", "hertz_mindlin", "clear_history"]
+__all__ = ["PairLaw", "pair_law", "hertz_mindlin", "hertz_mindlin_parts", "clear_history"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,15 @@ def hertz_mindlin(n, delta, v_rel, w_rel, shear, arm, dt: ti.template(), law: ti
     contact point relative to the other's (m/s); w_rel: ω_i − ω_j (rad/s); shear: tangential history
     (m); arm: distance from i's centre to the contact point (m). Returns (force N, torque N·m, shear m).
     """
+    force, t_slide, t_roll, s = hertz_mindlin_parts(n, delta, v_rel, w_rel, shear, arm, dt, law)
+    return force, t_slide - t_roll, s
+
+
+@ti.func
+def hertz_mindlin_parts(n, delta, v_rel, w_rel, shear, arm, dt: ti.template(), law: ti.template()):
+    """:func:`hertz_mindlin` with the torque in its two parts: (force, tangential torque arm n × F_t,
+    rolling torque τ_r, shear); the torque on i is their difference. Seen from the other body, an
+    equal-arm pair has the same tangential torque and τ_r reversed, so its torque is their sum."""
     sqrt_rd = ti.sqrt(law.r_star * delta)
     kn = (4.0 / 3.0) * law.e_star * sqrt_rd
     kt = 8.0 * law.g_star * sqrt_rd
@@ -78,13 +87,13 @@ def hertz_mindlin(n, delta, v_rel, w_rel, shear, arm, dt: ti.template(), law: ti
         ft -= gamma_t * vt
     force = -fn * n + ft
     torque = arm * n.cross(ft)
+    tr = ti.Vector([0.0, 0.0, 0.0])
     if ti.static(law.mu_roll > 0.0):
         wmag2 = w_rel.dot(w_rel)
         if wmag2 > 0.0:
             tr = (law.mu_roll * kn * delta * law.r_star / ti.sqrt(wmag2)) * w_rel
             tr -= tr.dot(n) * n
-            torque -= tr
-    return force, torque, s
+    return force, torque, tr, s
 
 
 @ti.func

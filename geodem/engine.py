@@ -22,8 +22,9 @@ import taichi as ti
 from .config import MaterialConfig, SceneConfig
 from .contact import pair_law
 from .errors import SimulationError
-from .kernels.dynamics import ERR_OVERLAP, ERR_SPEED, advance_bead, advance_clump
-from .kernels.grid import CELL_REACH, ERR_LIST_OVERFLOW, ERR_SLOT_OVERFLOW, build_grid_env, build_list_bead, build_list_clump
+from .kernels.dynamics import ERR_OVERLAP, ERR_SPEED, advance_bead, advance_clump, pair_forces
+from .kernels.grid import (CELL_REACH, ERR_LIST_OVERFLOW, ERR_SLOT_OVERFLOW, build_grid_env, build_list_bead, build_list_clump,
+                           build_mirror)
 from .kernels.gripper import read_tactile, update_gripper
 from .kernels.guards import report_guard
 from .kernels.rigid import integrate_object, quat_rotate, quat_rotate_inv, update_clump_sphere
@@ -91,6 +92,8 @@ class BeadEngine:
         cut = 2.0 * r + skin
         self.list_cut2 = cut * cut
         self.law_bb = pair_law(mat, mat, r_star=0.5 * r, m_star=0.5 * self.mass)
+        # each bead–bead pair evaluated once (kernels/dynamics.py); a table has no beads to pair
+        self.half_lists = sim.contact_lists == "half" and bed.count > 0
         self.law_bw = pair_law(mat, cfg.wall, r_star=r, m_star=self.mass)
         # Object clumps (one object slot per env) and the gripper's two fingers
         self.has_object = max_clump > 0
@@ -156,6 +159,15 @@ class BeadEngine:
         self.old_shear = ti.field(vec, shape=(E, N, K))
         self.wall_shear = ti.field(vec, shape=(E, N, n_planes))  # tangential history with each plane, m
         self.x_ref = ti.field(vec, shape=(E, N))  # position at the last list build, m
+        if self.half_lists:
+            # each pair's result in its owner's slot (one spare slot, K, always reads "apart"):
+            # force on the owner and overlap (−1 when apart), N and m; torque on the owner, N m
+            self.pair_f = ti.field(ti.types.vector(4, ti.f32), shape=(E, N, K + 1))
+            self.pair_t = ti.field(vec, shape=(E, N, K + 1))
+            if self.law_bb.mu_roll > 0.0:  # with rolling friction the partner's torque differs
+                self.pair_t_other = ti.field(vec, shape=(E, N, K + 1))
+            self.mirror = ti.field(ti.i32, shape=(E, N, K))  # slot of i in partner j's list (j < i)
+            self.pair_f.fill(ti.Vector([0.0, 0.0, 0.0, -1.0]))
         # Cell grid, per env
         self.item_cell = ti.field(ti.i32, shape=(E, n_items))
         self.cell_start = ti.field(ti.i32, shape=(E, self.n_cells + 1))
@@ -320,6 +332,18 @@ class BeadEngine:
                                 build_list_clump(self, e, flat % nc, par)
                     k += 1
                     self._barrier(k)
+                    if ti.static(self.half_lists):
+                        for flat in range(lo, hi):
+                            e = self.active_ids[flat // nb]
+                            if self.building[e]:
+                                build_mirror(self, e, flat % nb)
+                        k += 1
+                        self._barrier(k)
+                if ti.static(self.half_lists):
+                    for flat in range(lo, hi):
+                        pair_forces(self, self.active_ids[flat // nb], flat % nb, par)
+                    k += 1
+                    self._barrier(k)
                 record = s == n_sub - 1
                 for flat in range(lo, hi):
                     advance_bead(self, self.active_ids[flat // nb], flat % nb, par, record)
@@ -392,6 +416,23 @@ class BeadEngine:
                 self._list_item(e, j, par)
 
     @ti.kernel
+    def _phase_mirror(self):
+        for e, i in ti.ndrange(self.n_envs, self.n_beads):
+            if not self.stop[None] and self.active[e] and self.building[e]:
+                build_mirror(self, e, i)
+
+    @ti.kernel
+    def _phase_pairs(self, par: ti.i32):
+        for e, i in ti.ndrange(self.n_envs, self.n_beads):
+            if not self.stop[None] and self.active[e]:
+                pair_forces(self, e, i, par)
+
+    @ti.kernel
+    def _mirror_env(self, e: ti.i32):
+        for i in range(self.n_beads):
+            build_mirror(self, e, i)
+
+    @ti.kernel
     def _phase_forces(self, par: ti.i32, record: ti.i32):
         for e, j in ti.ndrange(self.n_envs, self.n_beads + self.n_clump_items):
             if not self.stop[None] and self.active[e]:
@@ -443,6 +484,9 @@ class BeadEngine:
                     self._phase_clumps(par)
                 self._phase_grid(par)
                 self._phase_lists(par)
+                if self.half_lists:
+                    self._phase_mirror()
+                    self._phase_pairs(par)
                 self._phase_forces(par, int(s == n_sub - 1))
                 if self.has_object or self.has_gripper:
                     self._phase_bodies(par)
@@ -603,18 +647,30 @@ class BeadEngine:
             if int(self.need_rebuild[e]) == 1 and not self.has_object:
                 self.need_rebuild[e] = 0
                 self.n_need[None] = int(self.n_need[None]) - 1
+                if self.half_lists:
+                    self._mirror_env(e)
 
     def state(self) -> dict[str, np.ndarray]:
         """Current x, v, w as (E, N, 3) float32 arrays."""
         return {name: getattr(self, name).to_numpy()[self.cur, :, : self.n_beads] for name in ("x", "v", "w")}
 
     def history(self) -> dict[str, np.ndarray]:
-        """Contact lists and tangential history of every env (restorable with ``set_env``)."""
+        """Contact lists and tangential history of every env (restorable with ``set_env``). With
+        ``half`` lists a pair's history lives in its owner's slot; the partner's slot reads it negated,
+        as ``full`` lists hold it, so a saved bed is the same either way."""
         n = self.n_beads
+        count, nbr, shear = self.nbr_count.to_numpy()[:, :n], self.nbr.to_numpy()[:, :n], self.shear.to_numpy()[:, :n]
+        if self.half_lists:
+            mirror = self.mirror.to_numpy()[:, :n]
+            slots = np.arange(nbr.shape[2])
+            e, i, k = np.nonzero((slots[None, None, :] < count[:, :, None]) & (nbr < np.arange(n)[None, :, None]))
+            j, m = nbr[e, i, k], mirror[e, i, k]
+            ok = m < nbr.shape[2]
+            shear[e[ok], i[ok], k[ok]] = np.float32(0.0) - shear[e[ok], j[ok], m[ok]]
         return {
-            "nbr_count": self.nbr_count.to_numpy()[:, :n],
-            "nbr": self.nbr.to_numpy()[:, :n],
-            "shear": self.shear.to_numpy()[:, :n],
+            "nbr_count": count,
+            "nbr": nbr,
+            "shear": shear,
             "wall_shear": self.wall_shear.to_numpy()[:, :n],
             "x_ref": self.x_ref.to_numpy()[:, :n],
             **({k: getattr(self, k).to_numpy()[:, :n] for k in ("bc_count", "bc_nbr", "bc_shear")} if self.has_object else {}),
@@ -761,6 +817,51 @@ class BeadEngine:
         (E, 2, 3) m of the largest grouped contact, count (E, 2)."""
         return {"net": self.tac_net.to_numpy(), "force": self.tac_force.to_numpy(),
                 "point": self.tac_point.to_numpy(), "count": self.tac_count.to_numpy()}
+
+    # ----------------------------------------------------------------------------------------------
+    # Whole-env state: everything a later substep of env e reads, so that restoring it continues the
+    # run exactly as if it had never stopped (bit-identical)
+    _BUFFERED = ("x", "v", "w", "obj_x", "obj_q", "obj_v", "obj_L", "obj_w")  # [buffer, env, ...]
+    _PER_ENV = (
+        "nbr_count", "nbr", "shear", "wall_shear", "x_ref", "need_rebuild", "mirror",
+        "bc_count", "bc_nbr", "bc_shear", "obj_mass", "obj_inertia", "obj_free", "clump_count", "clump_local",
+        "cl_nbr_count", "cl_nbr", "cl_shear", "cl_plane_shear", "cl_finger_shear", "cl_x_ref", "cl_active",
+        "obj_x_ref", "obj_q_ref", "obj_rmax", "cl_pos", "cl_vel", "cl_finger_force", "cl_finger_point",
+        "gr_pos", "gr_yaw", "gr_axes", "gr_open", "gr_vel", "gr_yaw_rate", "gr_open_rate", "gr_steps_left",
+        "gr_closing", "gr_object_force", "gr_fc_ref", "bead_finger_shear", "bf_force", "bf_point",
+        "tac_net", "tac_force", "tac_point", "tac_count",
+    )
+
+    def _state_fields(self):
+        names = [n for n in self._BUFFERED + self._PER_ENV if hasattr(self, n)]
+        return [(n, getattr(self, n), n in self._BUFFERED) for n in names]
+
+    def env_states(self, ids) -> list[dict[str, np.ndarray]]:
+        """The whole state of each env in ``ids`` (beads, lists and every contact history, object,
+        gripper and its motion, tactile readout), as numpy arrays: restorable with
+        :meth:`set_env_states`."""
+        ids = [int(e) for e in ids]
+        out = [{} for _ in ids]
+        for name, f, buffered in self._state_fields():
+            a = f.to_numpy()
+            a = a[self.cur] if buffered else a
+            for k, e in enumerate(ids):
+                out[k][name] = a[e].copy()
+        return out
+
+    def set_env_states(self, ids, states) -> None:
+        """Restore whole env states taken by :meth:`env_states` (one per env id); the other envs
+        are not touched."""
+        ids = [int(e) for e in ids]
+        if not ids:
+            return
+        for name, f, buffered in self._state_fields():
+            a = f.to_numpy()
+            part = a[self.cur] if buffered else a
+            for e, st in zip(ids, states):
+                part[e] = st[name]
+            f.from_numpy(a)
+        self.n_need[None] = int(self.need_rebuild.to_numpy()[: self.n_envs].sum())
 
     def _mark_rebuild(self, e: int) -> None:
         if int(self.need_rebuild[e]) == 0:

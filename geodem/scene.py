@@ -231,6 +231,26 @@ class Scene:
         if "gr_pos" in bed:
             self.set_gripper([e], bed["gr_pos"], float(bed["gr_yaw"]), float(bed["gr_open"]))
 
+    def env_states(self, env_ids) -> list[dict]:
+        """The complete state of each env in ``env_ids``: beads, their lists and every contact
+        history, the object, the gripper and its motion, the tactile readout, the env's clock.
+        :meth:`set_env_states` puts it back, in the same or another env of a scene of the same
+        config, and the env then runs on exactly (bit-identical) as it would have from here."""
+        ids = self._env_ids(env_ids)
+        states = self._engine.env_states(ids)
+        for st, e in zip(states, ids):
+            st.update(object_name=self.object_names[e], substeps=int(self.substeps[e]), bed_index=int(self.bed_index[e]))
+        return states
+
+    def set_env_states(self, env_ids, states) -> None:
+        """Restore states taken by :meth:`env_states`, one per env id; other envs are not touched."""
+        ids = self._env_ids(env_ids)
+        if len(states) != len(ids):
+            raise ConfigError(f"states has {len(states)} entries: allowed one per env id ({len(ids)})")
+        self._engine.set_env_states(ids, states)
+        for st, e in zip(states, ids):
+            self.object_names[e], self.substeps[e], self.bed_index[e] = st["object_name"], st["substeps"], st["bed_index"]
+
     def set_beads(self, env_ids, positions, velocities=None, angular_velocities=None) -> None:
         """Place beads by hand: arrays (len(env_ids), N, 3) or (N, 3) for all listed envs, SI.
 

@@ -1,23 +1,61 @@
 """Forces and integration of one bead for one substep (reads buffer ``par``, writes ``1 - par``).
 
-Each bead gathers all of its own contacts (every pair is evaluated from both sides with exactly
-antisymmetric inputs), so there is no floating-point atomic in the accumulation and the result does
+Bead–bead contacts, ``sim.contact_lists``:
+- ``half`` (default): each pair is evaluated once, by its lower-index bead (:func:`pair_forces`),
+  which owns the pair's tangential history and writes the force and torques into the pair's slot of
+  its list; then every bead sums its list in list order (:func:`advance_bead`), reading a slot it
+  owns as it is and its partner's slot (``mirror``) negated;
+- ``full``: every bead evaluates each of its pairs itself, from its own side (the reference).
+Both give the same forces: a pair evaluated from the other side gets exactly negated inputs, so an
+exactly negated force. There is no floating-point atomic in the accumulation and the result does
 not depend on the thread count. Integration is semi-implicit (symplectic) Euler:
 v ← v + (F/m + g) dt, ω ← ω + τ/I dt, x ← x + v dt.
 """
 
 import taichi as ti
 
-from ..contact import clear_history, hertz_mindlin
+from ..contact import clear_history, hertz_mindlin, hertz_mindlin_parts
 from .gripper import BEAD_PUSH_SCALE, finger_contact, finger_near
 from .guards import flag_rebuild, report_guard
 from .planes import plane_gap
 from .rigid import clump_forces, clump_world
 
-__all__ = ["advance_bead", "advance_clump", "ERR_SPEED", "ERR_OVERLAP"]
+__all__ = ["pair_forces", "advance_bead", "advance_clump", "ERR_SPEED", "ERR_OVERLAP"]
 
 ERR_SPEED = 1
 ERR_OVERLAP = 2
+
+
+@ti.func
+def pair_forces(st: ti.template(), e, i, par):
+    """Evaluate the contacts of bead i of env e with its list partners of higher index (``half``
+    lists): each slot k of such a partner gets (force on i, overlap) in ``pair_f`` (overlap −1 when
+    apart), the torque on i in ``pair_t`` (and, with rolling friction, the torque on the partner in
+    ``pair_t_other``; without it the two torques are equal), and the pair's tangential history."""
+    r = st.radius
+    xi = st.x[par, e, i]
+    vi = st.v[par, e, i]
+    wi = st.w[par, e, i]
+    for k in range(st.nbr_count[e, i]):
+        j = st.nbr[e, i, k]
+        if j > i:
+            d = st.x[par, e, j] - xi
+            d2 = d.dot(d)
+            if d2 < st.contact2:
+                dist = ti.sqrt(d2)
+                n = d / dist
+                delta = 2.0 * r - dist
+                wj = st.w[par, e, j]
+                v_rel = vi - st.v[par, e, j] + r * (wi + wj).cross(n)
+                f, t_slide, t_roll, s = hertz_mindlin_parts(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, st.dt, st.law_bb)
+                st.shear[e, i, k] = s
+                st.pair_f[e, i, k] = ti.Vector([f[0], f[1], f[2], delta])
+                st.pair_t[e, i, k] = t_slide - t_roll
+                if ti.static(st.law_bb.mu_roll > 0.0):  # the partner's torque: the rolling part reversed
+                    st.pair_t_other[e, i, k] = t_slide + t_roll
+            else:
+                st.pair_f[e, i, k] = ti.Vector([0.0, 0.0, 0.0, -1.0])
+                clear_history(st.shear, e, i, k)
 
 
 @ti.func
@@ -33,21 +71,38 @@ def advance_bead(st: ti.template(), e, i, par, record):
     max_delta = 0.0
     for k in range(st.nbr_count[e, i]):
         j = st.nbr[e, i, k]
-        d = st.x[par, e, j] - xi
-        d2 = d.dot(d)
-        if d2 < st.contact2:
-            dist = ti.sqrt(d2)
-            n = d / dist
-            delta = 2.0 * r - dist
-            wj = st.w[par, e, j]
-            v_rel = vi - st.v[par, e, j] + r * (wi + wj).cross(n)
-            f, t, s = hertz_mindlin(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, st.dt, st.law_bb)
-            st.shear[e, i, k] = s
-            force += f
-            torque += t
-            max_delta = ti.max(max_delta, delta)
+        if ti.static(st.half_lists):
+            # the pair's slot: this bead's own (j > i), or its partner's, read with the sign flipped
+            row, slot, sign = i, k, 1.0
+            if j < i:
+                row, slot, sign = j, st.mirror[e, i, k], -1.0
+            pf = st.pair_f[e, row, slot]
+            if pf[3] >= 0.0:  # in contact (the overlap; −1 when apart)
+                force += sign * ti.Vector([pf[0], pf[1], pf[2]])
+                if ti.static(st.law_bb.mu_roll > 0.0):
+                    if j > i:
+                        torque += st.pair_t[e, row, slot]
+                    else:
+                        torque += st.pair_t_other[e, row, slot]
+                else:  # without rolling friction both beads of a pair feel the same torque
+                    torque += st.pair_t[e, row, slot]
+                max_delta = ti.max(max_delta, pf[3])
         else:
-            clear_history(st.shear, e, i, k)
+            d = st.x[par, e, j] - xi
+            d2 = d.dot(d)
+            if d2 < st.contact2:
+                dist = ti.sqrt(d2)
+                n = d / dist
+                delta = 2.0 * r - dist
+                wj = st.w[par, e, j]
+                v_rel = vi - st.v[par, e, j] + r * (wi + wj).cross(n)
+                f, t, s = hertz_mindlin(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, st.dt, st.law_bb)
+                st.shear[e, i, k] = s
+                force += f
+                torque += t
+                max_delta = ti.max(max_delta, delta)
+            else:
+                clear_history(st.shear, e, i, k)
     if ti.static(st.has_object):
         for k in range(st.bc_count[e, i]):
             pc, vp, _ = clump_world(st, e, st.bc_nbr[e, i, k], par)

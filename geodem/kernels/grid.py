@@ -18,7 +18,8 @@ from .guards import report_guard
 from .planes import plane_gap
 from .rigid import clump_world
 
-__all__ = ["CELL_REACH", "cell_coords", "build_grid_env", "build_list_bead", "build_list_clump", "ERR_LIST_OVERFLOW", "ERR_SLOT_OVERFLOW"]
+__all__ = ["CELL_REACH", "cell_coords", "build_grid_env", "build_list_bead", "build_mirror", "build_list_clump", "ERR_LIST_OVERFLOW",
+           "ERR_SLOT_OVERFLOW"]
 
 # Cells are 1 / CELL_REACH of the list cut-off wide and a list scans CELL_REACH cells each way.
 # Half-size cells (2) scan (5/2)³ ≈ 15.6 cut-off cubes instead of 3³ = 27, but measured on the
@@ -194,6 +195,21 @@ def build_list_bead(st: ti.template(), e, i, par):
             cnt_c = st.max_bc
         _carry_history(st.bc_nbr, st.bc_count, st.bc_shear, st.bc_old_nbr, st.bc_old_shear, e, i, cnt_c, n_old_c)
     st.x_ref[e, i] = xi
+
+
+@ti.func
+def build_mirror(st: ti.template(), e, i):
+    """``half`` lists: for each partner j < i in bead i's list, the slot of i in j's list (where j
+    stores the pair's force), after every list of env e is built; ``sim.max_neighbors`` (a slot
+    that always reads "apart") if j's list lacks i, which only an overflowing list can cause."""
+    for k in range(st.nbr_count[e, i]):
+        j = st.nbr[e, i, k]
+        if j < i:
+            m = st.max_nbr
+            for q in range(st.nbr_count[e, j]):
+                if st.nbr[e, j, q] == i:
+                    m = q
+            st.mirror[e, i, k] = m
 
 
 @ti.func
