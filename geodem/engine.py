@@ -823,7 +823,7 @@ class BeadEngine:
     # run exactly as if it had never stopped (bit-identical)
     _BUFFERED = ("x", "v", "w", "obj_x", "obj_q", "obj_v", "obj_L", "obj_w")  # [buffer, env, ...]
     _PER_ENV = (
-        "nbr_count", "nbr", "shear", "wall_shear", "x_ref", "need_rebuild", "mirror",
+        "nbr_count", "nbr", "shear", "wall_shear", "x_ref", "need_rebuild",
         "bc_count", "bc_nbr", "bc_shear", "obj_mass", "obj_inertia", "obj_free", "clump_count", "clump_local",
         "cl_nbr_count", "cl_nbr", "cl_shear", "cl_plane_shear", "cl_finger_shear", "cl_x_ref", "cl_active",
         "obj_x_ref", "obj_q_ref", "obj_rmax", "cl_pos", "cl_vel", "cl_finger_force", "cl_finger_point",
@@ -861,6 +861,9 @@ class BeadEngine:
             for e, st in zip(ids, states):
                 part[e] = st[name]
             f.from_numpy(a)
+        if self.half_lists:  # derived from the lists
+            for e in ids:
+                self._mirror_env(e)
         self.n_need[None] = int(self.need_rebuild.to_numpy()[: self.n_envs].sum())
 
     def _mark_rebuild(self, e: int) -> None:

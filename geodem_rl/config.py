@@ -15,16 +15,18 @@ from geodem.errors import ConfigError
 from geodem.layout import POSES, EpisodeLayout
 from geodem.shapes import ALL_OBJECTS, TRAIN_OBJECTS, UNSEEN_OBJECTS
 
+from .calibrate import calibrated_threshold
+
 __all__ = ["add_scene_arguments", "TaskConfig", "PHYSICS_PRESETS", "MODES", "parse_objects", "scene_config", "PRESET_NOTES"]
 
 MODES = ("tabletop", "granular")
 PHYSICS_PRESETS = ("paper", "fast")
 
-# The threshold of the force filter in granular media per physics preset: the smallest integer above
-# the largest grouped contact force of ``python -m geodem.calibrate`` on that preset's bed (README,
-# "Calibration"). On the table there are no ubiquitous (bead) contacts: whatever the finger feels is
-# the object, and sliding a 0.1 kg cube takes only ~0.4 N, so the table's filter only drops noise.
-CALIBRATED_THRESHOLD_N = {"paper": 5.0, "fast": 4.0}  # measured: 4.61 N and 3.68 N (fast with TASK_PAIRS: 3.41 N)
+# The threshold of the force filter in granular media per physics preset is calibrated
+# (``python -m geodem_rl.calibrate``: the smallest integer above the largest grouped contact force
+# over 10 beds of that preset) and stored with its physics version (geodem_rl/calibration.json).
+# On the table there are no ubiquitous (bead) contacts: whatever the finger feels is the object, and
+# sliding a 0.1 kg cube takes only ~0.4 N, so the table's filter only drops noise.
 TABLETOP_THRESHOLD_N = 0.1
 
 PRESET_NOTES = {
@@ -86,6 +88,8 @@ class TaskConfig:
         same banked beds.
     privileged_critic: append the true state (:data:`geodem_rl.sensing.PRIVILEGED`) to the critic's
     observation (an asymmetric actor-critic; the policy's observation is unchanged).
+    cache_approach: granular: run each bank bed's approach once and start later episodes on that bed
+        from its end state (the same episodes, bit for bit, without the approach's substeps).
     """
 
     mode: str = "tabletop"
@@ -108,6 +112,7 @@ class TaskConfig:
     beds_per_object: int = 8
     max_redraws: int = 20
     privileged_critic: bool = False
+    cache_approach: bool = True
     object_rolling_friction: float = 0.0
     travel_speed_m_s: float | None = None
     layout: EpisodeLayout = field(default_factory=EpisodeLayout)
@@ -117,7 +122,7 @@ class TaskConfig:
     def threshold_n(self) -> float:
         if self.force_threshold_n is not None:
             return float(self.force_threshold_n)
-        return CALIBRATED_THRESHOLD_N[self.physics] if self.mode == "granular" else TABLETOP_THRESHOLD_N
+        return calibrated_threshold(self.physics) if self.mode == "granular" else TABLETOP_THRESHOLD_N
 
 
 MAX_TRAVEL_SPEED_M_S = 0.5  # the fast preset's 0.2 m/s already launches a rolling ball
@@ -151,9 +156,11 @@ def validate_task(cfg: TaskConfig) -> TaskConfig:
     check(v is None or (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= MAX_TRAVEL_SPEED_M_S),
           "travel_speed_m_s", v, f"None (the preset's) or a number in (0, {MAX_TRAVEL_SPEED_M_S:g}] (m/s)")
     check(isinstance(cfg.privileged_critic, bool), "privileged_critic", cfg.privileged_critic, "True or False")
+    check(isinstance(cfg.cache_approach, bool), "cache_approach", cfg.cache_approach, "True or False")
     t = cfg.force_threshold_n
     check(t is None or (isinstance(t, (int, float)) and math.isfinite(t) and t > 0), "force_threshold_n", t,
           "None (calibrated) or a finite number > 0 (N)")
+    cfg.threshold_n  # granular without a threshold given: a calibration of this physics version must exist
     return replace(cfg, objects=parse_objects(cfg.objects))
 
 

@@ -86,6 +86,10 @@ class RetrievalEnv(VecEnv):
         self.episodes_started = torch.zeros(self.num_envs, dtype=torch.long)
         self.auto_reset = True  # finished envs start their next episode inside step() (rsl-rl's contract)
         self.on_episode_end = None  # optional callback(env_ids) before finished envs are reset (viewers)
+        # granular: the state at the end of each bank bed's approach (None: that bed's approach
+        # misses), taken the first time the bed is drawn (see _approach)
+        self._approach_cache: dict[int, dict | None] | None = {} if cfg.cache_approach and cfg.mode == "granular" else None
+        self.approach_cache_hits = 0
         self._reset_envs(np.arange(self.num_envs))
 
     # ----------------------------------------------------------------------------------------------
@@ -374,7 +378,36 @@ class RetrievalEnv(VecEnv):
 
     def _approach(self, ids: np.ndarray) -> np.ndarray:
         """Descend, shake and advance envs ``ids``; returns the envs that missed or whose guard
-        tripped (counted in ``sim_errors_total``); the others' approaches go on without them."""
+        tripped (counted in ``sim_errors_total``); the others' approaches go on without them.
+
+        In granular media an approach is a function of the bank bed alone (the bed holds the object
+        and the gripper's start; nothing is drawn until the policy acts), so with
+        ``cfg.cache_approach`` each bed's approach runs once: its end state (or its miss) is kept,
+        and later episodes on that bed start from it, bit-identical to running it again."""
+        cache = self._approach_cache
+        if cache is None:
+            missed, tripped = self._run_approach(ids)
+            return np.concatenate([missed, tripped])
+        beds = self.scene.bed_index[ids]
+        known = np.array([int(b) in cache for b in beds], dtype=bool)
+        hits = [(int(e), cache[int(b)]) for e, b in zip(ids[known], beds[known])]
+        self.approach_cache_hits += len(hits)
+        found = [(e, st) for e, st in hits if st is not None]
+        if found:
+            self.scene.set_env_states([e for e, _ in found], [st for _, st in found])
+        cached_misses = np.array([e for e, st in hits if st is None], dtype=np.int64)
+        live = ids[~known]
+        missed, tripped = self._run_approach(live)
+        reached = live[~np.isin(live, np.concatenate([missed, tripped]))]
+        for e, st in zip(reached, self.scene.env_states(reached) if reached.size else []):
+            cache[int(self.scene.bed_index[e])] = st
+        for e in missed:
+            cache[int(self.scene.bed_index[e])] = None
+        return np.concatenate([cached_misses, missed, tripped])
+
+    def _run_approach(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Run the approach of envs ``ids`` (:meth:`_approach`): returns the envs that missed and
+        those whose guard tripped."""
         cfg, sc, lay = self.cfg, self.scene, self.cfg.layout
         tripped: list[int] = []
 
@@ -402,7 +435,7 @@ class RetrievalEnv(VecEnv):
             if pending.size:
                 p, f = self._reading(pending, noise=False)
                 pending = pending[~(f.abs().sum(dim=(1, 2)) > 0).numpy()]
-        return np.concatenate([pending, np.asarray(tripped, dtype=np.int64)])
+        return pending.astype(np.int64), np.asarray(tripped, dtype=np.int64)
 
     # ----------------------------------------------------------------------------------------------
     def set_paused(self, mask) -> None:

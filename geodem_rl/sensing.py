@@ -36,9 +36,12 @@ def filter_contacts(point: torch.Tensor, force: torch.Tensor, net: torch.Tensor,
     kept readings get U[−w, w] noise on every element (location ``location_noise_m``, force
     ``force_noise_n``). A finger without a pushing contact reads exact zeros (PAPER.md: "zeros when
     no (filtered) contact"), so noise never fakes a contact; it corrupts what a contact says.
-    Returns (p, f), each (E, 2, 3). The generator draws the same numbers whatever is kept."""
+    Returns (p, f), each (E, 2, 3). The generator draws the same numbers whatever is kept, and
+    none when both widths are 0 (so the approach's exact readings leave the noise stream alone)."""
     f = force if mode == "grouped" else net
     keep = (torch.linalg.norm(f, dim=-1, keepdim=True) > threshold_n).to(point.dtype)
+    if location_noise_m == 0 and force_noise_n == 0:  # exact readings draw nothing from the generator
+        return point * keep, f * keep
     p_noise = (torch.rand(point.shape, generator=generator, dtype=point.dtype) * 2 - 1) * location_noise_m
     f_noise = (torch.rand(f.shape, generator=generator, dtype=f.dtype) * 2 - 1) * force_noise_n
     return (point + p_noise) * keep, (f + f_noise) * keep

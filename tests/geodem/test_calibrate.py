@@ -48,3 +48,15 @@ def test_pushing_a_buried_object_exceeds_threshold(calibration):
     forces = drag(scene, ((1, 0, 0),) * 16)  # the finger meets the cube after ~7 steps, then pushes it
     assert forces.max() > calibration["threshold_n"]
     assert np.linalg.norm(scene.object_state()["x"][0] - x0) > 0.01  # and the push moved it
+
+
+def test_several_beds_report_each_bed_and_the_threshold_above_all(calibration):
+    res = calibrate(seed=0, bed=SMALL_BED, progress=False, beds=2)
+    assert res["beds"] == 2 and len(res["per_bed_max_n"]) == 2
+    assert res["per_bed_max_n"][0] == round(calibration["max_force_n"], 4)  # bed 0 is the single-bed run's bed
+    assert res["max_force_n"] == pytest.approx(max(res["per_bed_max_n"]), abs=1e-4)
+    assert res["threshold_n"] == int(np.floor(res["max_force_n"])) + 1
+    assert res["per_bed_mean_n"] == pytest.approx(np.mean(res["per_bed_max_n"]), abs=1e-4)
+    assert res["physics_version"] == geodem.PHYSICS_VERSION
+    with pytest.raises(ValueError, match="beds"):
+        calibrate(seed=0, bed=SMALL_BED, progress=False, beds=0)

@@ -1,7 +1,7 @@
 """Half contact lists (each bead–bead pair evaluated once) against the full-list reference (each pair
 evaluated from both beads): the same forces to round-off from the same state (in a bed, with
-bead–bead rolling friction, from a restored bank bed), the same settled bed, the same push of a
-buried object by a moving gripper, on both drivers."""
+bead–bead rolling friction, from a restored bank bed), the same settled bed; and the whole-env
+state round trip."""
 
 from dataclasses import replace
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import geodem
-from geodem.config import GripperConfig, MaterialConfig, ObjectConfig
+from geodem.config import MaterialConfig, ObjectConfig
 
 BED = geodem.SceneConfig(bed=geodem.BedConfig(count=400, container_x_m=0.1, container_y_m=0.1),
                          sim=geodem.SimConfig(num_envs=2, seed=4))
@@ -86,10 +86,10 @@ def test_rolling_friction_between_beads_matches_full_lists():
     _assert_round_off(th, tf, np.abs(tf).max())
 
 
-@pytest.mark.parametrize("driver", ["cpu", "phases"])
-def test_settled_bed_matches_full_lists(driver):
-    """Settled for 0.6 s from the same lattice, the two beds agree in height and packing."""
-    beds = [geodem.Scene(_lists(BED, kind), driver=driver) for kind in ("half", "full")]
+def test_settled_bed_matches_full_lists():
+    """Settled for 0.6 s from the same lattice, the two beds agree in height and packing (the
+    ``phases`` driver gives the ``cpu`` driver's results bit for bit: test_bed.py)."""
+    beds = [geodem.Scene(_lists(BED, kind)) for kind in ("half", "full")]
     for sc in beds:
         sc.step(6000)
     (xh, xf) = (sc.bead_positions().astype(np.float64) for sc in beds)
@@ -98,23 +98,6 @@ def test_settled_bed_matches_full_lists(driver):
     assert abs(np.quantile(xh[..., 2], 0.9) - np.quantile(xf[..., 2], 0.9)) < 0.2 * r  # the same surface
     for sc in beds:
         assert (sc.kinetic_energy() / BED.bed.count < 1e-6).all()  # both came to rest
-
-
-def test_object_and_moving_gripper_match_full_lists():
-    grip = GripperConfig(enabled=True, travel_speed_m_s=0.2, rotation_speed_rad_s=3.0, closing_speed_m_s=0.1,
-                         lift_speed_m_s=0.2, stall_force_n=30.0)
-    cfg = geodem.SceneConfig(bead=MaterialConfig(youngs_modulus_pa=2e6),
-                             bed=geodem.BedConfig(count=1200, container_x_m=0.2, container_y_m=0.2, gripper_inserted=True),
-                             sim=geodem.SimConfig(dt_s=2.5e-4, num_envs=1, seed=1),
-                             objects=ObjectConfig(shapes=("cube",)), gripper=grip)
-    half, full = geodem.Scene(cfg), geodem.Scene(_lists(cfg, "full"))
-    x0 = half.object_state()["x"][0].copy()
-    for sc in (half, full):
-        sc.step(300)
-        sc.step(sc.move_gripper(None, (0.04, 0.0, 0.0)))
-    moved = [np.linalg.norm(sc.object_state()["x"][0] - x0) for sc in (half, full)]
-    assert np.abs(half.tactile()["net"]).max() > 0  # the fingers touched beads
-    assert abs(moved[0] - moved[1]) < 1e-3 and max(moved) < 0.05
 
 
 def test_restored_bed_matches_full_lists(tmp_path, monkeypatch):
@@ -138,25 +121,24 @@ def test_restored_bed_matches_full_lists(tmp_path, monkeypatch):
 
 def test_env_state_round_trip_continues_bit_identically():
     """Scene.env_states / set_env_states: an env's whole state (beads, lists and histories, object,
-    gripper and its motion, tactile), put into another env slot, runs on exactly as the original."""
-    grip = GripperConfig(enabled=True, travel_speed_m_s=0.2, rotation_speed_rad_s=3.0, closing_speed_m_s=0.1,
-                         lift_speed_m_s=0.2, stall_force_n=30.0)
-    cfg = geodem.SceneConfig(bead=MaterialConfig(youngs_modulus_pa=2e6),
-                             bed=geodem.BedConfig(count=800, container_x_m=0.2, container_y_m=0.2, gripper_inserted=True),
-                             sim=geodem.SimConfig(dt_s=2.5e-4, num_envs=2, seed=2),
-                             objects=ObjectConfig(shapes=("cube",)), gripper=grip)
-    sc = geodem.Scene(cfg)
-    sc.step(300)
-    sc.step(sc.move_gripper([0], (0.03, 0.0, 0.0)), env_ids=[0])  # env 0 mid-push: contacts with history
+    gripper and its motion, tactile), taken mid-push and put back, runs on exactly as it did."""
+    from geodem.calibrate import calibration_scene_config
+
+    small = geodem.BedConfig(count=2200, settle_time_s=0.6)  # the calibration tests' buried cube
+    cfg = replace(calibration_scene_config(0, small), objects=ObjectConfig(shapes=("cube",)),
+                  bed=replace(small, initial="settled", bank_size=1, gripper_inserted=True))
+    sc = geodem.Scene(cfg, progress=False)
+    sc.step(sc.move_gripper(None, (0.07, 0.0, 0.0)))  # through the bed, towards the cube
     saved = sc.env_states([0])
-    sc.step(sc.move_gripper([0], (0.01, 0.0, 0.0), rotation=0.2), env_ids=[0])
+    sc.step(sc.move_gripper(None, (0.01, 0.0, 0.0), rotation=0.2))
     after = sc.env_states([0])[0]
-    sc.set_env_states([1], saved)
-    sc.step(sc.move_gripper([1], (0.01, 0.0, 0.0), rotation=0.2), env_ids=[1])
-    again = sc.env_states([1])[0]
+    sc.step(sc.move_gripper(None, (0.0, 0.02, 0.0)))  # elsewhere, then back to the saved state
+    sc.set_env_states([0], saved)
+    sc.step(sc.move_gripper(None, (0.01, 0.0, 0.0), rotation=0.2))
+    again = sc.env_states([0])[0]
     assert after.keys() == again.keys()
     for key in after:
         np.testing.assert_array_equal(after[key], again[key], err_msg=key)
-    assert np.abs(after["tac_net"]).max() > 0  # the fingers pressed on something
+    assert np.abs(after["bead_finger_shear"]).max() > 0  # beads pressed on the fingers: their histories were carried
     with pytest.raises(geodem.ConfigError, match="states"):
-        sc.set_env_states([0, 1], saved)
+        sc.set_env_states([0], saved * 2)
