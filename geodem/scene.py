@@ -502,6 +502,12 @@ class Scene:
         """Settled beds in the bank (0 without one)."""
         return len(self._bank) if self._bank is not None else 0
 
+    @property
+    def bank_key(self) -> str | None:
+        """Key of the bed bank this scene restores from (None without one): what it holds and
+        the physics that settled it; caches derived from the bank's beds extend it."""
+        return self._bank.key if self._bank is not None else None
+
     def bank_object(self, bed: int) -> str | None:
         """The object buried in bank bed ``bed``."""
         data = self._bank.bed(bed)

@@ -90,6 +90,9 @@ class TaskConfig:
     observation (an asymmetric actor-critic; the policy's observation is unchanged).
     cache_approach: granular: run each bank bed's approach once and start later episodes on that bed
         from its end state (the same episodes, bit for bit, without the approach's substeps).
+    store_approach: with ``cache_approach``, also keep those end states on disk beside the bed bank
+        (:mod:`geodem_rl.approach_store`), so that later runs and evaluations on the same bank start
+        from them too.
     """
 
     mode: str = "tabletop"
@@ -113,6 +116,7 @@ class TaskConfig:
     max_redraws: int = 20
     privileged_critic: bool = False
     cache_approach: bool = True
+    store_approach: bool = True
     object_rolling_friction: float = 0.0
     travel_speed_m_s: float | None = None
     layout: EpisodeLayout = field(default_factory=EpisodeLayout)

@@ -39,6 +39,7 @@ from tensordict import TensorDict
 from geodem.errors import ConfigError, SimulationError
 from geodem.layout import make_layout
 
+from .approach_store import ApproachStore, approach_key
 from .config import TaskConfig, build_scene, validate_task
 from .sensing import PRIVILEGED, History, filter_contacts, make_entry
 
@@ -87,8 +88,13 @@ class RetrievalEnv(VecEnv):
         self.auto_reset = True  # finished envs start their next episode inside step() (rsl-rl's contract)
         self.on_episode_end = None  # optional callback(env_ids) before finished envs are reset (viewers)
         # granular: the state at the end of each bank bed's approach (None: that bed's approach
-        # misses), taken the first time the bed is drawn (see _approach)
-        self._approach_cache: dict[int, dict | None] | None = {} if cfg.cache_approach and cfg.mode == "granular" else None
+        # misses), taken the first time the bed is drawn on this machine (see _approach)
+        self._approach_cache: ApproachStore | None = None
+        if cfg.cache_approach and cfg.mode == "granular":
+            sc = self.scene
+            key = approach_key(sc.bank_key, sc.arch, sc.config.gripper, cfg.layout, cfg.step_m, cfg.threshold_n,
+                               cfg.force_filter)
+            self._approach_cache = ApproachStore(key, persist=cfg.store_approach)
         self.approach_cache_hits = 0
         self._reset_envs(np.arange(self.num_envs))
 
@@ -383,7 +389,9 @@ class RetrievalEnv(VecEnv):
         In granular media an approach is a function of the bank bed alone (the bed holds the object
         and the gripper's start; nothing is drawn until the policy acts), so with
         ``cfg.cache_approach`` each bed's approach runs once: its end state (or its miss) is kept,
-        and later episodes on that bed start from it, bit-identical to running it again."""
+        and later episodes on that bed start from it, bit-identical to running it again; with
+        ``cfg.store_approach`` it is kept on disk too (:mod:`geodem_rl.approach_store`), for every
+        later run on this machine."""
         cache = self._approach_cache
         if cache is None:
             missed, tripped = self._run_approach(ids)

@@ -18,6 +18,7 @@ TASK = TaskConfig(mode="granular", objects=("cube",), num_envs=2, seed=5, beads=
 def test_cached_approaches_give_the_same_episodes():
     cached, live = RetrievalEnv(TASK, progress=False), RetrievalEnv(TASK, cache_approach=False, progress=False)
     assert live._approach_cache is None and cached._approach_cache is not None
+    first = cached.get_observations()["policy"].clone()
     acts = torch.tensor([[2.0, 1.0, 1.0, 0.0], [2.0, 0.0, 2.0, 0.0]])
     for _ in range(4):
         (oc, rc, dc, _), (ol, rl, dl, _) = cached.step(acts), live.step(acts)
@@ -29,3 +30,14 @@ def test_cached_approaches_give_the_same_episodes():
         for key in set(a) - {"cl_finger_point", "bf_point"}:  # contact points: read only where a force is
             np.testing.assert_array_equal(a[key], b[key], err_msg=key)
     assert cached.total_misses == live.total_misses
+
+    # a later process on the same bank reads the stored approaches instead of running them
+    stored = RetrievalEnv(TASK, progress=False)
+    assert stored._approach_cache.loaded >= 1
+    assert torch.equal(stored.get_observations()["policy"], first)
+    for e in range(TASK.num_envs):
+        assert stored.scene.bed_index[e] in cached._approach_cache
+        want = cached._approach_cache[stored.scene.bed_index[e]]
+        got = stored.scene.env_states([e])[0]
+        for key in ("x", "v", "w", "shear", "obj_x", "gr_pos", "tac_net"):
+            np.testing.assert_array_equal(got[key], want[key], err_msg=key)
