@@ -6,7 +6,9 @@
 Observation: Box(160,) float32 (:mod:`geodem_rl.sensing`); action: MultiDiscrete([3, 3, 3, 2])
 (:mod:`geodem_rl.env`). ``terminated`` is a grasp, ``truncated`` the 100-step limit;
 ``info["success"]`` says whether the grasp lifted the object. ``reset(seed=s)`` re-seeds every draw
-(object, bed, layout, noise), so the same seed gives the same episode.
+(object, bed, layout, noise), so the same seed gives the same episode; ``reset()`` without a seed
+goes on drawing from the generators as they stand (gymnasium's contract), so each unseeded reset
+is a new episode.
 """
 
 from __future__ import annotations
@@ -23,14 +25,13 @@ __all__ = ["RetrievalGymEnv"]
 
 class RetrievalGymEnv(gym.Env):
     """One retrieval episode at a time. mode: ``tabletop``/``granular``; object: a name or a list
-    (one drawn per episode); seed: default seed of the first reset; other keywords go to
+    (one drawn per episode); seed: seeds the task's generators until ``reset(seed=...)``; other keywords go to
     :class:`TaskConfig` (e.g. ``physics="paper"``, ``force_noise_n=1.0``)."""
 
     metadata = {"render_modes": []}
 
     def __init__(self, mode: str = "tabletop", object: str | tuple[str, ...] = "cube", seed: int = 0, **task):
         objects = (object,) if isinstance(object, str) else tuple(object)
-        self._seed = seed
         self._env = RetrievalEnv(TaskConfig(mode=mode, objects=objects, num_envs=1, seed=seed, **task), progress=False)
         self._env.auto_reset = False  # gymnasium's caller resets
         n = self._env.num_obs
@@ -47,7 +48,8 @@ class RetrievalGymEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self._env.seed(self._seed if seed is None else seed)
+        if seed is not None:
+            self._env.seed(seed)
         self._env.reset()
         return self._obs(), {"approach_misses": int(self._env.misses[0])}
 

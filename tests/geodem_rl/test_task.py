@@ -253,6 +253,23 @@ def test_gym_view_passes_check_env():
     o1, _ = env.reset(seed=5)
     o2, _ = env.reset(seed=5)
     np.testing.assert_array_equal(o1, o2)
+    # without a seed the generators go on: each unseeded reset draws a new layout, and the stream
+    # after a seeded reset is the same every time
+    task = env.unwrapped.task
+
+    def layout():
+        return task.scene.object_state()["x"][0].copy()
+
+    env.reset(seed=5)
+    seeded = layout()
+    env.reset()
+    first = layout()
+    env.reset()
+    second = layout()
+    assert not np.array_equal(first, seeded) and not np.array_equal(second, first)
+    env.reset(seed=5)
+    env.reset()
+    np.testing.assert_array_equal(layout(), first)
     obs, rew, term, trunc, info = env.step(np.array([1, 1, 1, 1]))
     assert term and not trunc and "success" in info
 
