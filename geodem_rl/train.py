@@ -329,14 +329,25 @@ def train(args) -> Path:
     return last
 
 
+_TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
 def _ppo_overrides(items) -> dict:
+    """``--ppo`` KEY=VALUE items as a dict (a later item of the same key wins); a bad key, value
+    or switch word raises ValueError naming the item and what is allowed."""
     out = {}
     for item in items or []:
         key, _, value = item.partition("=")
         if key not in PPO_DEFAULTS or not value:
             raise ValueError(f"--ppo {item!r}: allowed KEY=VALUE with KEY in {sorted(PPO_DEFAULTS)}")
         kind = type(PPO_DEFAULTS[key])
-        out[key] = (value.lower() in ("1", "true", "yes")) if kind is bool else kind(value)
+        if kind is bool:
+            word = value.strip().lower()
+            if word not in _TRUE + _FALSE:
+                raise ValueError(f"--ppo {item!r}: {key} is a switch: allowed {', '.join(_TRUE)} or {', '.join(_FALSE)}")
+            out[key] = word in _TRUE
+        else:
+            out[key] = kind(value)
         if key == "critic_warmup_iterations" and out[key] < 0:
             raise ValueError(f"--ppo {item!r} is out of range: allowed critic_warmup_iterations >= 0")
         if key == "reward_scale" and not 0.0 < out[key] < float("inf"):
@@ -373,8 +384,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         for key, value in saved.items():
             if getattr(args, key, None) is None and key not in ("resume", "ppo"):
                 setattr(args, key, value)
-        if not args.ppo:
-            args.ppo = [f"{k}={v}" for k, v in (saved.get("ppo") or {}).items()]
+        # the saved overrides, then those given again on top of them (a later item of a key wins)
+        args.ppo = [f"{k}={v}" for k, v in (saved.get("ppo") or {}).items()] + list(args.ppo or [])
     main_job = args.preset is None
     defaults = MAIN_JOB if main_job else {"objects": "train", "num_envs": 64, "iterations": 100,
                                           "tabletop_iterations": 100, "beads": 4000, "eval_trials": 0,

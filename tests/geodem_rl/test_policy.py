@@ -341,3 +341,26 @@ def test_reward_scale_multiplies_what_ppo_learns_from_and_bad_scales_are_refused
     for bad in ("0", "-1", "nan", "inf"):
         assert main(["--preset", "geotact-tabletop", "--objects", "cube", "--ppo", f"reward_scale={bad}"]) == 2
         assert "reward_scale" in capsys.readouterr().err
+
+
+def test_ppo_switches_take_yes_and_no_words_and_refuse_others():
+    from geodem_rl.train import _ppo_overrides
+
+    assert _ppo_overrides(["obs_normalization=off", "mirror_augmentation=Yes", "privileged_critic=1"]) == {
+        "obs_normalization": False, "mirror_augmentation": True, "privileged_critic": True}
+    with pytest.raises(ValueError, match="obs_normalization is a switch: allowed 1, true, yes, on or 0, false, no, off"):
+        _ppo_overrides(["obs_normalization=ture"])  # was silently False
+
+
+def test_resume_merges_new_ppo_overrides_into_the_saved_ones(tmp_path):
+    """``--resume --ppo K=V`` keeps the killed run's other overrides (it used to drop them all)."""
+    from geodem_rl.train import _ppo_overrides, parse_args
+
+    run = tmp_path / "run"
+    run.mkdir()
+    saved = {"preset": "geotact-tabletop", "ppo": {"num_steps_per_env": 6, "obs_normalization": False}}
+    (run / "run.json").write_text(json.dumps(saved))
+    args = parse_args(["--run-dir", str(run), "--resume", "--ppo", "num_steps_per_env=4", "learning_rate=0.002"])
+    assert args.preset == "geotact-tabletop"
+    assert _ppo_overrides(args.ppo) == {"num_steps_per_env": 4, "obs_normalization": False, "learning_rate": 0.002}
+    assert _ppo_overrides(parse_args(["--run-dir", str(run), "--resume"]).ppo) == saved["ppo"]
