@@ -80,15 +80,13 @@ _GRIPPER_MOTION_FIELDS = ("travel_speed_m_s", "rotation_speed_rad_s", "closing_s
 
 
 def _bank_key(cfg: SceneConfig) -> str:
-    from .layout import EpisodeLayout
-
     sim = cfg.sim
     physics = (sim.dt_s, sim.gravity_m_s2, sim.skin_fraction, sim.max_neighbors, sim.bead_rotation, sim.contact_lists)
     parts = [cfg.bead, cfg.wall, replace(cfg.bed, initial="lattice"), physics, sim.seed, PHYSICS_VERSION]
     if cfg.objects.shapes or cfg.gripper.enabled:
         default = GripperConfig()
         gripper = replace(cfg.gripper, **{f: getattr(default, f) for f in _GRIPPER_MOTION_FIELDS})
-        parts += [cfg.objects, gripper, cfg.pairs, EpisodeLayout()]
+        parts += [cfg.objects, gripper, cfg.pairs, cfg.layout]
     return config_hash(*parts)
 
 

@@ -16,6 +16,7 @@ import numbers
 from dataclasses import dataclass, field
 
 from .errors import ConfigError
+from .layout import EpisodeLayout
 
 __all__ = [
     "MaterialConfig",
@@ -158,6 +159,8 @@ class SceneConfig:
     objects: ObjectConfig = field(default_factory=ObjectConfig)
     gripper: GripperConfig = field(default_factory=GripperConfig)
     pairs: PairsConfig = field(default_factory=PairsConfig)
+    # where a fresh bed's object and gripper start (geodem.layout); a bank is settled, and keyed, with it
+    layout: EpisodeLayout = field(default_factory=EpisodeLayout)
 
 
 def rayleigh_time_step(radius_m: float, material: MaterialConfig) -> float:
@@ -325,6 +328,20 @@ def finger_reach_m(g: "GripperConfig") -> float:
     return 0.5 * g.max_opening_m + g.finger_radius_m
 
 
+def _validate_layout(lay: EpisodeLayout) -> None:
+    from .layout import POSES
+
+    _check(_finite(lay.ahead_m) and lay.ahead_m > 0, "layout.ahead_m", lay.ahead_m, "> 0 m")
+    for name in ("lateral_m", "shake_amplitude_m"):
+        v = getattr(lay, name)
+        _check(_finite(v) and v >= 0, f"layout.{name}", v, ">= 0 m")
+    _check(_finite(lay.tip_height_m) and lay.tip_height_m > 0, "layout.tip_height_m", lay.tip_height_m, "> 0 m")
+    _check(_finite(lay.start_x_frac) and 0 < lay.start_x_frac < 1, "layout.start_x_frac", lay.start_x_frac, "(0, 1)")
+    _check(_finite(lay.miss_distance_m) and lay.miss_distance_m > 0, "layout.miss_distance_m", lay.miss_distance_m, "> 0 m")
+    _integer("layout.shake_cycles", lay.shake_cycles, 0, 1000)
+    _check(lay.pose in POSES, "layout.pose", lay.pose, " or ".join(POSES))
+
+
 def validate(cfg: SceneConfig) -> None:
     """Raise :class:`ConfigError` for the first value out of range (naming the field and the range)."""
     if not isinstance(cfg, SceneConfig):
@@ -334,6 +351,7 @@ def validate(cfg: SceneConfig) -> None:
     _validate_bed(cfg.bed)
     _validate_sim(cfg.sim)
     _validate_parts(cfg)
+    _validate_layout(cfg.layout)
     if cfg.bed.count == 0:
         return  # no beads: the object's contact period sets the step (validate_object_step)
     t_r = rayleigh_time_step(cfg.bed.bead_radius_m, cfg.bead)

@@ -131,7 +131,7 @@ class Scene:
 
         With ``bed.initial == "settled"`` each env gets a bed drawn from the bank (seeded by
         ``sim.seed``, or bank indices ``beds``, one per env id; contact history included). Otherwise env e gets a fresh start seeded by
-        (seed, e): its object (if any) at the episode layout of index e (:mod:`geodem.layout`), the
+        (seed, e): its object (if any) at the episode layout of index e (``config.layout``, :mod:`geodem.layout`), the
         gripper at the layout's start (inserted at working depth if ``bed.gripper_inserted``, else
         above the box), and the jittered lattice of beads with the sites they occupy removed.
         """
@@ -165,7 +165,8 @@ class Scene:
 
             for _ in range(50):  # a long object at some yaws would start in a wall or a finger: draw again
                 layout = make_layout(e, rng, cfg.objects.shapes, self._shapes, self._clumps, cfg.objects.sphere_radius_m,
-                                     (cfg.bed.container_x_m, cfg.bed.container_y_m), cfg.gripper.max_opening_m)
+                                     (cfg.bed.container_x_m, cfg.bed.container_y_m), cfg.gripper.max_opening_m,
+                                     cfg.layout)
                 self.set_object([e], layout.object_name, layout.object_pos, layout.object_quat)
                 centres, rc = self.clump_spheres(e)
                 if self._layout_clear(centres, rc, layout):

@@ -218,7 +218,7 @@ def scene_config(cfg: TaskConfig) -> SceneConfig:
         bed = replace(bed, bank_size=cfg.beds_per_object * len(cfg.objects), initial="settled")
     sim = replace(base.sim, num_envs=cfg.num_envs, seed=cfg.seed)
     return replace(base, bed=bed, sim=sim, objects=replace(base.objects or ObjectConfig(), shapes=tuple(cfg.objects)),
-                   gripper=replace(base.gripper, enabled=True))
+                   gripper=replace(base.gripper, enabled=True), layout=cfg.layout)
 
 
 def build_scene(cfg: TaskConfig, progress: bool = True) -> geodem.Scene:

@@ -344,6 +344,20 @@ def test_bank_key_keeps_the_gripper_geometry_but_not_its_motion():
     assert _bank_key(replace(cfg, gripper=replace(g, max_opening_m=0.12))) != base
 
 
+def test_bank_key_follows_the_scene_layout():
+    """A bank is settled with its scene's episode layout (where the object and the gripper start), so
+    a task with another layout gets beds of its own; the default layout keeps the existing files."""
+    from geodem.beds import _bank_key
+    from geodem.config import GripperConfig, ObjectConfig
+    from geodem.layout import EpisodeLayout
+
+    cfg = replace(BANK_CFG, objects=ObjectConfig(shapes=("cube",)), gripper=GripperConfig(enabled=True))
+    base = _bank_key(cfg)
+    assert _bank_key(replace(cfg, layout=EpisodeLayout())) == base
+    assert _bank_key(replace(cfg, layout=EpisodeLayout(ahead_m=0.07))) != base
+    assert _bank_key(replace(cfg, layout=EpisodeLayout(lateral_m=0.0))) != base
+
+
 def test_other_seed_builds_another_bank_file(banked):
     before = set(_bank_files())
     other = geodem.Scene(replace(BANK_CFG, sim=replace(BANK_CFG.sim, seed=3)), progress=False)

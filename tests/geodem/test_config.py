@@ -84,6 +84,12 @@ BAD = [
     ("sim", "max_speed_m_s", NAN),
     ("sim", "max_overlap_fraction", 0.0),
     ("sim", "max_overlap_fraction", 1.5),
+    # layout (where a fresh bed's object and gripper start)
+    ("layout", "ahead_m", 0.0),
+    ("layout", "lateral_m", -0.01),
+    ("layout", "start_x_frac", 1.5),
+    ("layout", "shake_cycles", 2.5),
+    ("layout", "pose", "upside-down"),
 ]
 
 

@@ -160,3 +160,24 @@ def test_fingers_close_through_loose_beads_and_feel_them():
     st = scene.gripper_state()
     assert not st["closing"][0] and st["opening"][0] < opening0 - 0.04  # well past the first beads
     assert st["stalls"][0] == 0
+
+
+def test_a_fresh_env_starts_at_the_scene_layout():
+    """The scene's layout places the object of a fresh (or banked) env: ``ahead_m`` ahead of the
+    finger axis, in line with a finger (no lateral offset here); the granular task's layout reaches
+    its bank this way (it used to be settled at the default layout whatever the task said)."""
+    from dataclasses import replace
+
+    from geodem.layout import EpisodeLayout
+    from geodem_rl.config import TaskConfig, scene_config
+
+    base = SceneConfig(bed=BedConfig(count=0, container_x_m=0.4, container_y_m=0.4),
+                       objects=ObjectConfig(shapes=("cube",)), gripper=GripperConfig(enabled=True),
+                       sim=SimConfig(num_envs=1))
+    for ahead in (0.10, 0.07):
+        scene = geodem.Scene(replace(base, layout=EpisodeLayout(ahead_m=ahead, lateral_m=0.0)))
+        gap = scene.object_state()["x"][0, :2] - scene.gripper_state()["pos"][0, :2]
+        assert gap[0] == pytest.approx(ahead, abs=1e-6)
+        assert abs(gap[1]) == pytest.approx(0.5 * base.gripper.max_opening_m, abs=1e-6)  # ahead of a finger
+    task = TaskConfig(mode="granular", layout=EpisodeLayout(ahead_m=0.07))
+    assert scene_config(task).layout.ahead_m == 0.07
