@@ -204,34 +204,51 @@ def run_liggghts(name: str, ranks: int, repeats: int) -> dict:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--scene", choices=sorted(SCENES), default="settle-4000")
+    ap.add_argument("--scene", choices=sorted(SCENES), default=None, help="default settle-4000")
     ap.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
     ap.add_argument("--arch", choices=["cpu", "cuda", "auto"], default=None, help="default: $GEODEM_ARCH or auto")
-    ap.add_argument("--num-envs", type=int, default=1)
-    ap.add_argument("--repeats", type=int, default=1, help="timed repetitions; the best is reported")
-    ap.add_argument("--series", action="store_true", help="batched series: num_envs 1, 4, 16 × settle-4000, timed in interleaved rounds (--repeats, at least 3)")
+    ap.add_argument("--num-envs", type=int, default=None, help="envs in one scene (default 1)")
+    ap.add_argument("--repeats", type=int, default=None,
+                    help="timed repetitions, the best is reported (default 1); rounds of --series and --vs-bed "
+                         "(default and least 3, their median is reported)")
+    ap.add_argument("--series", action="store_true",
+                    help="batched series: num_envs 1, 4, 16 × settle-4000, timed in interleaved rounds "
+                         "(takes --threads, --arch, --repeats, --anchor, --json only)")
     ap.add_argument("--anchor", choices=["liggghts"], default=None,
-                    help="also run LIGGGHTS (ranks = threads) in this run and print the ratio")
+                    help="also run LIGGGHTS (ranks = threads) in this run and print the ratio (bed-only scenes)")
     ap.add_argument("--vs-bed", action="store_true",
-                    help="also time settle-4000, in alternating rounds (--repeats, at least 3), and print the median ratio")
+                    help="also time settle-4000, in alternating rounds, and print the median ratio")
     ap.add_argument("--json", action="store_true", help="print the result as one JSON line (the last line)")
     args = ap.parse_args(argv)
+    if args.series:
+        given = [flag for flag, v in (("--scene", args.scene), ("--num-envs", args.num_envs),
+                                      ("--vs-bed", args.vs_bed or None)) if v is not None]
+        if given:
+            ap.error(f"--series times settle-4000 at 1, 4 and 16 envs itself: it takes no {', '.join(given)}")
+    if args.vs_bed and args.anchor:
+        ap.error("--vs-bed and --anchor are separate comparisons: pass one")
+    rounds = args.series or args.vs_bed
+    args.scene = args.scene or "settle-4000"
+    args.num_envs = 1 if args.num_envs is None else args.num_envs
+    args.repeats = (3 if rounds else 1) if args.repeats is None else args.repeats
     if args.num_envs < 1 or args.repeats < 1 or (args.threads is not None and args.threads < 1):
         ap.error("--num-envs, --repeats and --threads must be >= 1")
+    if rounds and args.repeats < 3:
+        ap.error(f"--repeats {args.repeats}: --series and --vs-bed report a median over rounds: allowed >= 3")
+    if args.anchor == "liggghts" and args.scene == "gripper-4000":
+        ap.error("--anchor liggghts compares the bed-only scenes; use --vs-bed for gripper-4000")
 
     import geodem
 
     info = geodem.init(arch=args.arch, threads=args.threads)
     results = []
     if args.series:
-        results = run_series(max(args.repeats, 3), not args.json)
+        results = run_series(args.repeats, not args.json)
     elif args.vs_bed:
-        results.append(run_vs_bed(args.scene, args.num_envs, max(args.repeats, 3), not args.json))
+        results.append(run_vs_bed(args.scene, args.num_envs, args.repeats, not args.json))
     else:
         results.append(run_geodem(args.scene, args.num_envs, args.repeats, not args.json))
     if args.anchor == "liggghts":
-        if args.scene == "gripper-4000":
-            ap.error("--anchor liggghts compares the bed-only scenes; use --vs-bed for gripper-4000")
         lig = run_liggghts(args.scene if not args.series else "settle-4000", info.threads, max(args.repeats, 1))
         results[0]["liggghts_particle_steps_per_s"] = lig["particle_steps_per_s"]
         results[0]["ratio_vs_liggghts"] = results[0]["particle_steps_per_s"] / lig["particle_steps_per_s"]
