@@ -87,6 +87,17 @@ MAIN_JOB = {"preset": "geotact", "objects": "cube", "num_envs": 32, "tabletop_it
             "granular_num_envs": 4, "beads": 1500, "eval_trials": 20, "run_dir": "runs/main"}
 
 
+# the defaults of a run with --preset (the main job's are MAIN_JOB)
+PRESET_DEFAULTS = {"objects": "train", "num_envs": 64, "iterations": 100, "tabletop_iterations": 100, "beads": 4000,
+                   "eval_trials": 0, "granular_num_envs": None}
+
+
+def _d(key: str, preset_default=None) -> str:
+    """An option's default as the help shows it: the main job's / a preset run's."""
+    preset = PRESET_DEFAULTS.get(key) if preset_default is None else preset_default
+    return f"{MAIN_JOB.get(key)} / {preset}"
+
+
 def train_cfg(ppo: dict) -> dict:
     """rsl-rl-lib's runner configuration for PPO settings ``ppo`` (PPO_DEFAULTS with overrides)."""
     alg = {k: v for k, v in ppo.items() if k not in _RUNNER_KEYS + _MODEL_KEYS + _OWN_KEYS}
@@ -360,23 +371,35 @@ def parse_args(argv=None) -> argparse.Namespace:
     every option not given again, then the defaults (the README's main job when no preset is given)."""
     from .config import add_scene_arguments
 
-    ap = argparse.ArgumentParser(description="Train the GEOTACT policy with PPO (rsl-rl-lib).")
-    ap.add_argument("--preset", choices=PRESETS, default=None)
-    ap.add_argument("--objects", default=None, help="train, unseen, all or NAME[,NAME...]")
-    ap.add_argument("--num-envs", type=int, default=None)
-    ap.add_argument("--granular-num-envs", type=int, default=None, help="envs of the granular phase (default --num-envs)")
-    ap.add_argument("--iterations", type=int, default=None, help="PPO iterations (of the granular phase for geotact)")
-    ap.add_argument("--tabletop-iterations", type=int, default=None, help="pre-training iterations of geotact")
+    ap = argparse.ArgumentParser(
+        description="Train the GEOTACT policy with PPO (rsl-rl-lib). Without --preset: the README's main job "
+                    "(the geotact curriculum, small). Defaults below read 'main job / preset'.")
+    ap.add_argument("--preset", choices=PRESETS, default=None,
+                    help="geotact-tabletop, geotact-granular or geotact (tabletop pre-training, then granular "
+                         "fine-tuning); default: the main job (geotact, small)")
+    ap.add_argument("--objects", default=None, help=f"train, unseen, all or NAME[,NAME...] (default {_d('objects')})")
+    ap.add_argument("--num-envs", type=int, default=None, help=f"envs stepped together (default {_d('num_envs')})")
+    ap.add_argument("--granular-num-envs", type=int, default=None,
+                    help=f"envs of the granular phase (default {_d('granular_num_envs', 'num-envs')})")
+    ap.add_argument("--iterations", type=int, default=None,
+                    help=f"PPO iterations (of the granular phase for geotact; default {_d('iterations')})")
+    ap.add_argument("--tabletop-iterations", type=int, default=None,
+                    help=f"pre-training iterations of geotact (default {_d('tabletop_iterations')})")
     ap.add_argument("--init-from", default=None, help="geotact: fine-tune this checkpoint in granular media")
-    ap.add_argument("--seed", type=int, default=None, help="default 0")
-    ap.add_argument("--physics", choices=["paper", "fast"], default=None, help="default fast")
-    ap.add_argument("--beads", type=int, default=None, help="beads per env in granular media (default 4000)")
+    ap.add_argument("--seed", type=int, default=None, help="seed of the scene, the bed bank, the task and torch (default 0)")
+    ap.add_argument("--physics", choices=["paper", "fast"], default=None, help="physics preset (default fast)")
+    ap.add_argument("--beads", type=int, default=None, help=f"beads per env in granular media (default {_d('beads')})")
     add_scene_arguments(ap)
-    ap.add_argument("--run-dir", default=None)
-    ap.add_argument("--resume", action="store_true", help="continue the run in --run-dir from its latest checkpoint")
+    ap.add_argument("--run-dir", default=None,
+                    help=f"where checkpoints, episodes.csv and run.json go (default {_d('run_dir', 'runs/PRESET')})")
+    ap.add_argument("--resume", action="store_true",
+                    help="continue the run in --run-dir from its latest checkpoint, with its run.json settings "
+                         "for every option not given again (--ppo items are merged into the saved ones)")
     ap.add_argument("--arch", choices=["cpu", "cuda", "auto"], default=None, help="default: $GEODEM_ARCH or auto")
-    ap.add_argument("--ppo", nargs="*", metavar="KEY=VALUE", help=f"PPO overrides of {sorted(PPO_DEFAULTS)}")
-    ap.add_argument("--eval-trials", type=int, default=None, help="evaluate the final checkpoint (trials per object)")
+    ap.add_argument("--ppo", nargs="*", metavar="KEY=VALUE",
+                    help=f"PPO overrides of {sorted(PPO_DEFAULTS)} (defaults: geodem_rl.train.PPO_DEFAULTS)")
+    ap.add_argument("--eval-trials", type=int, default=None,
+                    help=f"evaluate the final checkpoint, trials per object (default {_d('eval_trials')}; 0: none)")
     args = ap.parse_args(argv)
     saved_run = Path(args.run_dir or "") / "run.json"
     if args.resume and args.run_dir and saved_run.is_file():  # the killed run's settings, unless given again
@@ -387,9 +410,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         # the saved overrides, then those given again on top of them (a later item of a key wins)
         args.ppo = [f"{k}={v}" for k, v in (saved.get("ppo") or {}).items()] + list(args.ppo or [])
     main_job = args.preset is None
-    defaults = MAIN_JOB if main_job else {"objects": "train", "num_envs": 64, "iterations": 100,
-                                          "tabletop_iterations": 100, "beads": 4000, "eval_trials": 0,
-                                          "run_dir": "runs/" + (args.preset or "main"), "granular_num_envs": None}
+    defaults = MAIN_JOB if main_job else {**PRESET_DEFAULTS, "run_dir": "runs/" + args.preset}
     for key, value in {"seed": 0, "physics": "fast", **defaults}.items():
         if getattr(args, key, None) is None:
             setattr(args, key, value)

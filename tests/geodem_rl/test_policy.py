@@ -364,3 +364,16 @@ def test_resume_merges_new_ppo_overrides_into_the_saved_ones(tmp_path):
     assert args.preset == "geotact-tabletop"
     assert _ppo_overrides(args.ppo) == {"num_steps_per_env": 4, "obs_normalization": False, "learning_rate": 0.002}
     assert _ppo_overrides(parse_args(["--run-dir", str(run), "--resume"]).ppo) == saved["ppo"]
+
+
+def test_train_help_shows_every_default_of_the_main_job_and_of_a_preset(capsys):
+    from geodem_rl.train import main
+
+    with pytest.raises(SystemExit) as done:
+        main(["--help"])
+    assert done.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    for flag, shown in [("--num-envs", "(default 32 / 64)"), ("--beads", "(default 1500 / 4000)"),
+                        ("--run-dir", "(default runs/main / runs/PRESET)"), ("--iterations", "default 2 / 100)"),
+                        ("--eval-trials", "(default 20 / 0; 0: none)"), ("--seed", "(default 0)")]:
+        assert shown in text.split(flag, 2)[-1].split(" --", 1)[0], flag  # in that flag's own help
