@@ -28,7 +28,7 @@ def run(name: str, seed: int = 0) -> dict:
     g = cfg.gripper
     # the object lies with its longest horizontal extent along the gripper's forward axis (x)
     shape = scene.shape(name)
-    q, z = object_rest_pose(shape, scene._clumps[name], cfg.objects.sphere_radius_m, 0.0)
+    q, z = object_rest_pose(shape, scene.clump_local(name), cfg.objects.sphere_radius_m, 0.0)
     centre = np.array([0.2, 0.2, z])
     scene.set_gripper(None, (0.2, 0.2, 0.35))
     scene.set_object(None, name, centre, q)

@@ -347,6 +347,12 @@ class Scene:
             raise ConfigError(f"object = {name!r} is not in this scene: allowed {', '.join(self._shapes)}")
         return self._shapes[name]
 
+    def clump_local(self, name: str) -> np.ndarray:
+        """The clump-sphere centres of object ``name`` in its body frame (S, 3), m (a copy; the
+        spheres' radius is ``config.objects.sphere_radius_m``)."""
+        self.shape(name)  # checks the name
+        return self._clumps[name].copy()
+
     def set_object(self, env_ids, name: str, position, orientation=(1.0, 0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0),
                    angular_velocity=(0.0, 0.0, 0.0)) -> None:
         """Place object ``name`` in the given envs: centre of mass ``position`` (m), orientation

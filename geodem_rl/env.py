@@ -123,7 +123,7 @@ class RetrievalEnv(VecEnv):
         c, s = math.cos(float(gs["yaw"][e])), math.sin(float(gs["yaw"][e]))
         to_gripper = np.array([[c, s], [-s, c]])  # world (x, y) → gripper (forward, towards finger 0)
         rel = ob["x"][e, :2].astype(np.float64) - gs["pos"][e, :2]
-        pts = (quat_rotate(ob["q"][e], sc._clumps[sc.object_names[e]])[:, :2] + rel) @ to_gripper.T
+        pts = (quat_rotate(ob["q"][e], sc.clump_local(sc.object_names[e]))[:, :2] + rel) @ to_gripper.T
         return to_gripper @ rel, to_gripper @ ob["v"][e, :2], pts
 
     def privileged_state(self) -> torch.Tensor:
@@ -333,7 +333,7 @@ class RetrievalEnv(VecEnv):
             name = cfg.objects[k]
             sc.reset([e])
             for _ in range(50):  # a long object at some yaws would start inside a finger or a wall: draw again
-                layout = make_layout(side, self._rng, (name,), {name: sc.shape(name)}, {name: sc._clumps[name]},
+                layout = make_layout(side, self._rng, (name,), {name: sc.shape(name)}, {name: sc.clump_local(name)},
                                      sc.config.objects.sphere_radius_m, self._box, self._g.max_opening_m, cfg.layout)
                 sc.set_object([e], name, layout.object_pos, layout.object_quat)
                 sc.set_gripper([e], layout.gripper_pos, layout.gripper_yaw)

@@ -53,7 +53,7 @@ class Watch:
     def start(self, env) -> None:
         from geodem import viz
 
-        sc = env.scene
+        sc = self._scene = env.scene
         section = float(sc.object_state()["x"][0, 1]) if env.cfg.mode == "granular" else None
         if self.replay and self.recorder is None:
             self.recorder = viz.Recorder(sc, env=0, section=section)
@@ -96,7 +96,6 @@ def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = No
     obs = env.get_observations()["policy"]
     if watch is not None:
         watch.start(env)
-        watch._scene = env.scene
     while any(len(r) < s for r, s in zip(results, share)):
         with torch.no_grad():
             actions = policy(obs)

@@ -181,3 +181,14 @@ def test_a_fresh_env_starts_at_the_scene_layout():
         assert abs(gap[1]) == pytest.approx(0.5 * base.gripper.max_opening_m, abs=1e-6)  # ahead of a finger
     task = TaskConfig(mode="granular", layout=EpisodeLayout(ahead_m=0.07))
     assert scene_config(task).layout.ahead_m == 0.07
+
+
+def test_clump_local_is_the_objects_body_frame_clump(table):
+    c = table.clump_local("cube")
+    assert c.shape == (table.clump_spheres(0)[0].shape[0], 3)
+    half, rc = 0.025, table.config.objects.sphere_radius_m  # the 5 cm cube: its spheres' centres lie inside it, near its faces
+    assert half - 2 * rc < np.abs(c).max() < half
+    c[:] = 0.0  # a copy: the scene's own is untouched
+    assert np.abs(table.clump_local("cube")).max() > 0.01
+    with pytest.raises(ConfigError, match="object = 'ball'"):
+        table.clump_local("ball")
