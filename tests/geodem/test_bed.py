@@ -129,11 +129,17 @@ def test_same_seed_is_bit_identical(twin):
         _assert_same(snaps[n], b_snaps[n])
 
 
-def test_other_seed_differs():
+def test_each_env_starts_from_the_lattice_of_its_own_seeded_stream():
+    """Env e of a scene seeded s starts at lattice_positions(bed, bed_seed(s, e)): envs and seeds
+    differ only by their jitter."""
+    for seed in (0, 1):
+        x = geodem.Scene(replace(CFG3, sim=replace(CFG3.sim, seed=seed))).bead_positions()
+        for e in range(CFG3.sim.num_envs):
+            np.testing.assert_array_equal(x[e], lattice_positions(CFG3.bed, bed_seed(seed, e)).astype(np.float32))
     x0 = lattice_positions(CFG3.bed, bed_seed(0, 0))
-    x1 = lattice_positions(CFG3.bed, bed_seed(1, 0))
-    assert not np.array_equal(x0, x1)
-    assert np.abs(x0 - x1).max() <= 2 * CFG3.bed.lattice_jitter_m
+    for other in (lattice_positions(CFG3.bed, bed_seed(1, 0)), lattice_positions(CFG3.bed, bed_seed(0, 1))):
+        assert not np.array_equal(x0, other)
+        assert np.abs(x0 - other).max() <= 2 * CFG3.bed.lattice_jitter_m
 
 
 def test_fused_and_phase_drivers_are_bit_identical(twin):

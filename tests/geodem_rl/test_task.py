@@ -340,8 +340,10 @@ def test_evaluate_cli_writes_json_and_markdown(tmp_path):
     assert len(page) > len(viewer_html()) + 5000  # the viewer plus the episode's scene and frames
     res = json.loads(out.read_text())
     assert res["method"] == "a2g" and res["mode"] == "tabletop" and res["trials_per_object"] == 2
-    assert set(res["per_object"]) == {"cube"} and 0.0 <= res["average"] <= 1.0
-    assert "| a2g |" in md.read_text()
+    assert set(res["per_object"]) == {"cube"}
+    rate = res["per_object"]["cube"]
+    assert rate in (0.0, 0.5, 1.0) and res["average"] == rate  # 2 trials; one object: its rate is the average
+    assert f"| a2g | {rate:.2f} | {rate:.2f} |" in md.read_text()  # the table shows the JSON's figures
     assert main(["--method", "checkpoint", "--objects", "cube"]) != 0  # no --checkpoint: a clear error
 
 
