@@ -41,11 +41,10 @@ from geodem.layout import make_layout
 
 from .approach_store import ApproachStore, approach_key
 from .config import TaskConfig, build_scene, validate_task
-from .sensing import PRIVILEGED, History, filter_contacts, make_entry
+from .sensing import ACTION_NVEC, PRIVILEGED, History, filter_contacts, make_entry
 
 __all__ = ["RetrievalEnv", "ACTION_NVEC"]
 
-ACTION_NVEC = (3, 3, 3, 2)
 _WALL_MARGIN_M = 0.005
 _LIFT_CHUNKS = 6  # the lift is checked for a dropped object this often
 TABLE_MARGIN_M = 0.15  # the table reaches this far beyond the container's footprint (no walls), m

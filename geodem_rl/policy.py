@@ -25,9 +25,9 @@ import torch.nn as nn
 from rsl_rl.models import MLPModel
 from rsl_rl.modules.distribution import Distribution
 
-from .sensing import ENTRY, PRIVILEGED
+from .sensing import ACTION_NVEC, ENTRY, PRIVILEGED
 
-NVEC = (3, 3, 3, 2)
+NVEC = ACTION_NVEC  # the policy's action heads: one categorical per action element (geodem_rl.sensing)
 HIDDEN_DIMS = (256, 256, 256, 256)  # + the output layer = 5 linear layers
 GRASP_PROB = 0.1  # initial probability of G = 1 per step (an untrained policy pushes ~10 steps first)
 

@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["ENTRY", "PRIVILEGED", "filter_contacts", "make_entry", "History"]
+__all__ = ["ACTION_NVEC", "ENTRY", "PRIVILEGED", "filter_contacts", "make_entry", "History"]
 
+# the action: class indices [dx, dy, dθ, G] (geodem_rl.env), each with this many classes
+ACTION_NVEC = (3, 3, 3, 2)
 ENTRY = 16
 PRIVILEGED = ("u", "v", "z", "vel_u", "vel_v", "v_min", "v_max", "u_min", "u_max", "half_gap")
 

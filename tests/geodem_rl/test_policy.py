@@ -377,3 +377,10 @@ def test_train_help_shows_every_default_of_the_main_job_and_of_a_preset(capsys):
                         ("--run-dir", "(default runs/main / runs/PRESET)"), ("--iterations", "default 2 / 100)"),
                         ("--eval-trials", "(default 20 / 0; 0: none)"), ("--seed", "(default 0)")]:
         assert shown in text.split(flag, 2)[-1].split(" --", 1)[0], flag  # in that flag's own help
+
+
+def test_the_action_classes_are_defined_once():
+    from geodem_rl import env, gym_env, sensing
+
+    assert NVEC is sensing.ACTION_NVEC is env.ACTION_NVEC is gym_env.ACTION_NVEC
+    assert sensing.ENTRY == 12 + len(NVEC)  # two fingers' point and force, then the previous action
