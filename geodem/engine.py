@@ -160,13 +160,11 @@ class BeadEngine:
         self.wall_shear = ti.field(vec, shape=(E, N, n_planes))  # tangential history with each plane, m
         self.x_ref = ti.field(vec, shape=(E, N))  # position at the last list build, m
         if self.half_lists:
-            # each pair's result in its owner's slot (one spare slot, K, always reads "apart"):
-            # force on the owner and overlap (−1 when apart), N and m; torque on the owner, N m
+            # each pair's result in both beads' rows (see kernels/dynamics.py; one spare slot, K):
+            # force on the row's bead and overlap (−1 when apart), N and m; torque on it, N m
             self.pair_f = ti.field(ti.types.vector(4, ti.f32), shape=(E, N, K + 1))
             self.pair_t = ti.field(vec, shape=(E, N, K + 1))
-            if self.law_bb.mu_roll > 0.0:  # with rolling friction the partner's torque differs
-                self.pair_t_other = ti.field(vec, shape=(E, N, K + 1))
-            self.mirror = ti.field(ti.i32, shape=(E, N, K))  # slot of i in partner j's list (j < i)
+            self.mirror = ti.field(ti.i32, shape=(E, N, K))  # slot of i in partner j's list
             self.pair_f.fill(ti.Vector([0.0, 0.0, 0.0, -1.0]))
         # Cell grid, per env
         self.item_cell = ti.field(ti.i32, shape=(E, n_items))

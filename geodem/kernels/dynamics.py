@@ -2,9 +2,9 @@
 
 Bead–bead contacts, ``sim.contact_lists``:
 - ``half`` (default): each pair is evaluated once, by its lower-index bead (:func:`pair_forces`),
-  which owns the pair's tangential history and writes the force and torques into the pair's slot of
-  its list; then every bead sums its list in list order (:func:`advance_bead`), reading a slot it
-  owns as it is and its partner's slot (``mirror``) negated;
+  which owns the pair's tangential history and writes its result into both beads' rows: its own slot
+  (force and torque on itself) and the partner's slot for it (``mirror``: the force negated, the
+  partner's torque); then every bead sums its own row in list order (:func:`advance_bead`);
 - ``full``: every bead evaluates each of its pairs itself, from its own side (the reference).
 Both give the same forces: a pair evaluated from the other side gets exactly negated inputs, so an
 exactly negated force. There is no floating-point atomic in the accumulation and the result does
@@ -29,9 +29,10 @@ ERR_OVERLAP = 2
 @ti.func
 def pair_forces(st: ti.template(), e, i, par):
     """Evaluate the contacts of bead i of env e with its list partners of higher index (``half``
-    lists): each slot k of such a partner gets (force on i, overlap) in ``pair_f`` (overlap −1 when
-    apart), the torque on i in ``pair_t`` (and, with rolling friction, the torque on the partner in
-    ``pair_t_other``; without it the two torques are equal), and the pair's tangential history."""
+    lists): slot k of such a partner j gets (force on i, overlap) in ``pair_f`` (overlap −1 when
+    apart) and the torque on i in ``pair_t``; j's slot for i (``mirror``) gets the force on j (the
+    same, negated, so exactly what j would compute), the overlap and the torque on j (the rolling
+    part reversed); the pair's tangential history stays in i's slot. Each slot has one writer."""
     r = st.radius
     xi = st.x[par, e, i]
     vi = st.v[par, e, i]
@@ -51,10 +52,15 @@ def pair_forces(st: ti.template(), e, i, par):
                 st.shear[e, i, k] = s
                 st.pair_f[e, i, k] = ti.Vector([f[0], f[1], f[2], delta])
                 st.pair_t[e, i, k] = t_slide - t_roll
-                if ti.static(st.law_bb.mu_roll > 0.0):  # the partner's torque: the rolling part reversed
-                    st.pair_t_other[e, i, k] = t_slide + t_roll
+                m = st.mirror[e, i, k]
+                if m < st.max_nbr:  # the partner's slot: the force reversed, the rolling part reversed
+                    st.pair_f[e, j, m] = ti.Vector([-f[0], -f[1], -f[2], delta])
+                    st.pair_t[e, j, m] = t_slide + t_roll
             else:
                 st.pair_f[e, i, k] = ti.Vector([0.0, 0.0, 0.0, -1.0])
+                m = st.mirror[e, i, k]
+                if m < st.max_nbr:
+                    st.pair_f[e, j, m] = ti.Vector([0.0, 0.0, 0.0, -1.0])
                 clear_history(st.shear, e, i, k)
 
 
@@ -72,20 +78,11 @@ def advance_bead(st: ti.template(), e, i, par, record):
     for k in range(st.nbr_count[e, i]):
         j = st.nbr[e, i, k]
         if ti.static(st.half_lists):
-            # the pair's slot: this bead's own (j > i), or its partner's, read with the sign flipped
-            row, slot, sign = i, k, 1.0
-            if j < i:
-                row, slot, sign = j, st.mirror[e, i, k], -1.0
-            pf = st.pair_f[e, row, slot]
+            # the pair's slot in this bead's own row, written by the pair's owner (the lower index)
+            pf = st.pair_f[e, i, k]
             if pf[3] >= 0.0:  # in contact (the overlap; −1 when apart)
-                force += sign * ti.Vector([pf[0], pf[1], pf[2]])
-                if ti.static(st.law_bb.mu_roll > 0.0):
-                    if j > i:
-                        torque += st.pair_t[e, row, slot]
-                    else:
-                        torque += st.pair_t_other[e, row, slot]
-                else:  # without rolling friction both beads of a pair feel the same torque
-                    torque += st.pair_t[e, row, slot]
+                force += ti.Vector([pf[0], pf[1], pf[2]])
+                torque += st.pair_t[e, i, k]
                 max_delta = ti.max(max_delta, pf[3])
         else:
             d = st.x[par, e, j] - xi

@@ -199,17 +199,19 @@ def build_list_bead(st: ti.template(), e, i, par):
 
 @ti.func
 def build_mirror(st: ti.template(), e, i):
-    """``half`` lists: for each partner j < i in bead i's list, the slot of i in j's list (where j
-    stores the pair's force), after every list of env e is built; ``sim.max_neighbors`` (a slot
-    that always reads "apart") if j's list lacks i, which only an overflowing list can cause."""
+    """``half`` lists: for each partner j in bead i's list, the slot of i in j's list (the owner of
+    a pair writes the partner's result there), after every list of env e is built;
+    ``sim.max_neighbors`` if j's list lacks i, which only an overflowing list can cause (then the
+    pair reads "apart" on both sides)."""
     for k in range(st.nbr_count[e, i]):
         j = st.nbr[e, i, k]
-        if j < i:
-            m = st.max_nbr
-            for q in range(st.nbr_count[e, j]):
-                if st.nbr[e, j, q] == i:
-                    m = q
-            st.mirror[e, i, k] = m
+        m = st.max_nbr
+        for q in range(st.nbr_count[e, j]):
+            if st.nbr[e, j, q] == i:
+                m = q
+        st.mirror[e, i, k] = m
+        if j < i and m == st.max_nbr:
+            st.pair_f[e, i, k] = ti.Vector([0.0, 0.0, 0.0, -1.0])
 
 
 @ti.func
