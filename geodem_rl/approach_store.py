@@ -7,7 +7,8 @@ method on that bank; :class:`ApproachStore` keeps it, one file per bed, so that 
 runs once per machine instead of once per process.
 
 The key covers everything the approach reads: the bank (its scene, seed and physics version), the
-gripper's motion (speeds, forces), the episode layout, the step length, the force threshold and
+gripper (its geometry, travel speeds and forces; not the closing and lift speeds or the lift height,
+which only a grasp reads), the episode layout, the step length, the force threshold and
 filter, the compute architecture, and :data:`APPROACH_VERSION`, which is raised whenever the
 approach procedure itself changes. Files live in ``$GEODEM_CACHE/approaches/<key>/`` (default
 ``~/.cache/geodem``); deleting the folder only costs the approaches again.
@@ -17,18 +18,30 @@ from __future__ import annotations
 
 import os
 from collections.abc import MutableMapping
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from geodem.beds import cache_dir
-from geodem.config import config_hash
+from geodem.config import GripperConfig, config_hash
 
-__all__ = ["APPROACH_VERSION", "ApproachStore", "approach_key"]
+__all__ = ["APPROACH_VERSION", "ApproachStore", "approach_gripper", "approach_key"]
 
 APPROACH_VERSION = 1  # raise when RetrievalEnv's approach procedure changes
 _MISS = "__miss__"  # a file holding only this array: that bed's approach misses
 _SCALARS = {"object_name": str, "substeps": int, "bed_index": int}  # non-array entries of a Scene env state
+
+
+# what only a grasp reads (runtime values, not compiled into the kernels): not part of the key, so
+# that grasps at other speeds start from the same stored approaches
+_GRASP_ONLY_FIELDS = ("closing_speed_m_s", "lift_height_m", "lift_speed_m_s")
+
+
+def approach_gripper(gripper: GripperConfig) -> GripperConfig:
+    """``gripper`` with the fields that only a grasp reads set to their defaults (the approach key's part)."""
+    default = GripperConfig()
+    return replace(gripper, **{f: getattr(default, f) for f in _GRASP_ONLY_FIELDS})
 
 
 def approach_key(bank_key: str, arch: str, *task_parts) -> str:

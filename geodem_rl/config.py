@@ -81,6 +81,9 @@ class TaskConfig:
         preset's, ``fast`` 0.2, ``paper`` 0.1 = PHYSICS.md's); its rotation speed follows at the
         preset's ratio (15 rad/s per m/s). It sets the preset scene's gripper; a given ``scene`` keeps
         its own.
+    closing_speed_m_s: each finger's closing speed in a grasp, m/s (None: the physics preset's,
+        ``fast`` 0.10, ``paper`` 0.05 = PHYSICS.md's). It sets the preset scene's gripper; a given
+        ``scene`` keeps its own.
     layout.pose: how the object is set down (``stable``: lowest centre of mass, PHYSICS.md's default;
         ``largest-face``: on its largest flat face, so the tomato can stands on its end; tabletop only).
     draw_seed: seed of the task's own draws (objects, layouts, bank beds, noise); None: ``seed``. The
@@ -119,6 +122,7 @@ class TaskConfig:
     store_approach: bool = True
     object_rolling_friction: float = 0.0
     travel_speed_m_s: float | None = None
+    closing_speed_m_s: float | None = None
     layout: EpisodeLayout = field(default_factory=EpisodeLayout)
     scene: SceneConfig | None = None
 
@@ -130,6 +134,7 @@ class TaskConfig:
 
 
 MAX_TRAVEL_SPEED_M_S = 0.5  # the fast preset's 0.2 m/s already launches a rolling ball
+MAX_CLOSING_SPEED_M_S = 0.5  # per finger; the fast preset closes at 0.1 m/s
 
 
 def validate_task(cfg: TaskConfig) -> TaskConfig:
@@ -159,6 +164,10 @@ def validate_task(cfg: TaskConfig) -> TaskConfig:
     v = cfg.travel_speed_m_s
     check(v is None or (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= MAX_TRAVEL_SPEED_M_S),
           "travel_speed_m_s", v, f"None (the preset's) or a number in (0, {MAX_TRAVEL_SPEED_M_S:g}] (m/s)")
+    v = cfg.closing_speed_m_s
+    check(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                        and 0 < v <= MAX_CLOSING_SPEED_M_S),
+          "closing_speed_m_s", v, f"None (the preset's) or a number in (0, {MAX_CLOSING_SPEED_M_S:g}] (m/s)")
     check(isinstance(cfg.privileged_critic, bool), "privileged_critic", cfg.privileged_critic, "True or False")
     check(isinstance(cfg.cache_approach, bool), "cache_approach", cfg.cache_approach, "True or False")
     t = cfg.force_threshold_n
@@ -210,6 +219,8 @@ def scene_config(cfg: TaskConfig) -> SceneConfig:
             ratio = grip.rotation_speed_rad_s / grip.travel_speed_m_s
             grip = replace(grip, travel_speed_m_s=float(cfg.travel_speed_m_s),
                            rotation_speed_rad_s=ratio * float(cfg.travel_speed_m_s))
+        if cfg.closing_speed_m_s is not None:
+            grip = replace(grip, closing_speed_m_s=float(cfg.closing_speed_m_s))
         pairs = replace(TASK_PAIRS, object_wall=replace(TASK_PAIRS.object_wall,
                                                         rolling_friction=float(cfg.object_rolling_friction)))
         base = SceneConfig(bead=beads, bed=bed, sim=sim, gripper=grip, pairs=pairs)
@@ -236,25 +247,30 @@ def add_scene_arguments(ap) -> None:
     ap.add_argument("--travel-speed", type=float, default=None, metavar="M_S",
                     help="the gripper's travel speed in moves and the approach, m/s (rotation follows at the "
                          "preset's ratio; default: the preset's, fast 0.2, paper 0.1)")
+    ap.add_argument("--closing-speed", type=float, default=None, metavar="M_S",
+                    help="each finger's closing speed in a grasp, m/s (default: the preset's, fast 0.1, paper 0.05)")
 
 
 def scene_record(pose: str = "stable", object_rolling_friction: float = 0.0,
-                 travel_speed_m_s: float | None = None) -> dict:
+                 travel_speed_m_s: float | None = None, closing_speed_m_s: float | None = None) -> dict:
     """The scene options as results record them (``pose``, ``object_rolling_friction``,
-    ``travel_speed_m_s``); the defaults are PHYSICS.md's scene at the preset's speed."""
+    ``travel_speed_m_s``, ``closing_speed_m_s``); the defaults are PHYSICS.md's scene at the preset's
+    speeds."""
     return {"pose": pose, "object_rolling_friction": float(object_rolling_friction),
-            "travel_speed_m_s": None if travel_speed_m_s is None else float(travel_speed_m_s)}
+            "travel_speed_m_s": None if travel_speed_m_s is None else float(travel_speed_m_s),
+            "closing_speed_m_s": None if closing_speed_m_s is None else float(closing_speed_m_s)}
 
 
 def scene_options(args) -> dict:
     """:func:`scene_record` of :func:`add_scene_arguments`' options (None: the default)."""
     return scene_record(args.pose or "stable",
                         0.0 if args.object_rolling_friction is None else args.object_rolling_friction,
-                        args.travel_speed)
+                        args.travel_speed, getattr(args, "closing_speed", None))
 
 
 def scene_fields(**options) -> dict:
-    """The :class:`TaskConfig` fields (``layout``, ``object_rolling_friction``, ``travel_speed_m_s``) of
+    """The :class:`TaskConfig` fields (``layout``, ``object_rolling_friction``, ``travel_speed_m_s``,
+    ``closing_speed_m_s``) of
     the scene options (keywords of :func:`scene_record`)."""
     record = scene_record(**options)
     return {"layout": EpisodeLayout(pose=record.pop("pose")), **record}

@@ -39,7 +39,7 @@ from tensordict import TensorDict
 from geodem.errors import ConfigError, SimulationError
 from geodem.layout import make_layout
 
-from .approach_store import ApproachStore, approach_key
+from .approach_store import ApproachStore, approach_gripper, approach_key
 from .config import TaskConfig, build_scene, validate_task
 from .sensing import ACTION_NVEC, PRIVILEGED, History, filter_contacts, make_entry
 
@@ -91,8 +91,8 @@ class RetrievalEnv(VecEnv):
         self._approach_cache: ApproachStore | None = None
         if cfg.cache_approach and cfg.mode == "granular":
             sc = self.scene
-            key = approach_key(sc.bank_key, sc.arch, sc.config.gripper, cfg.layout, cfg.step_m, cfg.threshold_n,
-                               cfg.force_filter)
+            key = approach_key(sc.bank_key, sc.arch, approach_gripper(sc.config.gripper), cfg.layout, cfg.step_m,
+                               cfg.threshold_n, cfg.force_filter)
             self._approach_cache = ApproachStore(key, persist=cfg.store_approach)
         self.approach_cache_hits = 0
         self._reset_envs(np.arange(self.num_envs))

@@ -117,7 +117,8 @@ def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = No
 def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float | None = None, physics: str = "fast",
              seed: int = 0, num_envs: int = 8, checkpoint: str | None = None, noise_levels=None, beads: int = 4000,
              progress: bool = True, watch: Watch | None = None, on_object=None, resume: dict | None = None,
-             pose: str = "stable", object_rolling_friction: float = 0.0, travel_speed_m_s: float | None = None) -> dict:
+             pose: str = "stable", object_rolling_friction: float = 0.0, travel_speed_m_s: float | None = None,
+             closing_speed_m_s: float | None = None) -> dict:
     """Evaluate ``method`` (a2g, a2g-push, oracle, checkpoint) per object; returns the JSON-ready dict
     ``{"method", "mode", "physics", "trials_per_object", "per_object", "average", ...}`` and, with
     ``noise_levels``, ``"noise_sweep": [{"force_noise_n", "average", "per_object"}…]`` (the table
@@ -125,8 +126,8 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     with the result so far (``"complete": false``), so that a long run leaves its figures behind.
     ``resume``: such a partial result of the same settings; its objects are kept, not re-run (each
     object's trials are seeded by its place in the list, so the rest come out as in one run).
-    ``pose`` / ``object_rolling_friction`` / ``travel_speed_m_s``: the scene options of
-    :class:`geodem_rl.config.TaskConfig` (``layout.pose``, ``object_rolling_friction``, ``travel_speed_m_s``)."""
+    ``pose`` / ``object_rolling_friction`` / ``travel_speed_m_s`` / ``closing_speed_m_s``: the scene
+    options of :class:`geodem_rl.config.TaskConfig` (``layout.pose`` and the fields of those names)."""
     from tqdm.auto import tqdm
 
     from .config import TaskConfig, parse_objects, scene_fields, scene_record
@@ -140,7 +141,7 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     t0 = time.time()
     bar = tqdm(total=len(names) * trials * len(levels), desc=f"{method} {mode}", unit="ep", disable=not progress)
     label = method
-    scene = scene_record(pose, object_rolling_friction, travel_speed_m_s)
+    scene = scene_record(pose, object_rolling_friction, travel_speed_m_s, closing_speed_m_s)
 
     def result(complete: bool = True) -> dict:
         return dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from geodem_rl.approach_store import ApproachStore, approach_key
+from geodem_rl.approach_store import ApproachStore, approach_gripper, approach_key
 from geodem_rl.config import TaskConfig
 
 
@@ -50,3 +50,18 @@ def test_key_follows_what_the_approach_reads():
     assert base != approach_key("bank", "cuda", t.layout, t.step_m, 6.0, t.force_filter)
     assert base != approach_key("bank", "cpu", t.layout, t.step_m, 7.0, t.force_filter)
     assert base != approach_key("bank", "cpu", t.layout, t.step_m, 6.0, "net")
+
+
+def test_key_leaves_out_what_only_a_grasp_reads():
+    """Closing and lift speeds and the lift height come after the approach: grasps at other speeds
+    start from the same stored approaches; the travel speed and the forces are the approach's own."""
+    from dataclasses import replace
+
+    from geodem_rl.config import scene_config
+
+    g = scene_config(TaskConfig(mode="granular")).gripper
+    key = approach_gripper(g)
+    assert key == approach_gripper(replace(g, closing_speed_m_s=0.3, lift_speed_m_s=0.4, lift_height_m=0.1))
+    for changed in (dict(travel_speed_m_s=0.1), dict(stall_force_n=25.0), dict(force_limit_n=10.0),
+                    dict(finger_radius_m=0.01)):
+        assert key != approach_gripper(replace(g, **changed))

@@ -1,6 +1,7 @@
 """The retrieval task: action/observation layout, reward, filter and noise, episode ends, partial
 resets, the gymnasium view, a scripted grasp on the table, baselines and the evaluation CLI."""
 
+import dataclasses
 import json
 import math
 
@@ -90,6 +91,8 @@ def test_bad_task_config_names_the_field():
     for bad in (0.0, -0.1, float("nan"), 0.6):
         with pytest.raises(ConfigError, match=r"travel_speed_m_s.*\(0, 0.5\]"):
             RetrievalEnv(TaskConfig(travel_speed_m_s=bad))
+        with pytest.raises(ConfigError, match=r"closing_speed_m_s.*\(0, 0.5\]"):
+            RetrievalEnv(TaskConfig(closing_speed_m_s=bad))
     for bad in (-1, 1.5, True):
         with pytest.raises(ConfigError, match="draw_seed.*integer >= 0"):
             RetrievalEnv(TaskConfig(draw_seed=bad))
@@ -395,6 +398,9 @@ def test_travel_speed_sets_moves_and_rotation_and_a_slower_approach_launches_the
     slow = scene_config(TaskConfig(travel_speed_m_s=0.1)).gripper
     assert (fast.travel_speed_m_s, slow.travel_speed_m_s) == (0.2, 0.1)
     assert slow.rotation_speed_rad_s == pytest.approx(fast.rotation_speed_rad_s / 2)
+    assert fast.closing_speed_m_s == 0.1  # the fast preset's; --closing-speed sets it alone
+    quick = scene_config(TaskConfig(closing_speed_m_s=0.2)).gripper
+    assert quick == dataclasses.replace(fast, closing_speed_m_s=0.2)
     roll = {}
     for speed in (0.2, 0.1):
         cfg = TaskConfig(mode="tabletop", objects=("ball",), num_envs=6, seed=0, object_rolling_friction=0.1,
