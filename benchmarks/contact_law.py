@@ -47,7 +47,8 @@ def main(argv=None) -> None:
         ti.loop_config(serialize=True)
         for _ in range(reps):
             for i in range(M):
-                f, t, s = hertz_mindlin(normal[i], overlap[i], v_rel[i], ti.Vector([0.0, 0.0, 0.0]), shear[i], r, 1e-4, law)
+                f, t, s = hertz_mindlin(normal[i], overlap[i], v_rel[i], ti.Vector([0.0, 0.0, 0.0]), shear[i], r, 1e-4,
+                                        law)
                 shear[i] = s
                 acc[i] += f + t
 
@@ -80,7 +81,8 @@ def main(argv=None) -> None:
     if args.json:
         print(json.dumps({"ns_per_contact": {str(f): v for f, v in best.items()}}))
     else:
-        print("ns per contact evaluation (one thread): " + ", ".join(f"{f:.0%} sliding {v:.1f}" for f, v in best.items()))
+        print("ns per contact evaluation (one thread): "
+              + ", ".join(f"{f:.0%} sliding {v:.1f}" for f, v in best.items()))
 
 
 if __name__ == "__main__":

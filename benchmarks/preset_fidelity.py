@@ -47,8 +47,10 @@ def main(argv=None) -> None:
         print(json.dumps(out))
     else:
         for p, r in out.items():
-            print(f"{p}: threshold {r['threshold_n']} N (max {r['max_force_n']:.2f} N), bed top {r['bed_top_m']:.4f} m, "
-                  f"drag at 4 cm {r['drag_net_4cm_n_mean']:.2f} N, dt {r['dt_s']:g} s, {r['substeps_per_cm']} substeps/cm")
+            print(f"{p}: threshold {r['threshold_n']} N (max {r['max_force_n']:.2f} N), "
+                  f"bed top {r['bed_top_m']:.4f} m, "
+                  f"drag at 4 cm {r['drag_net_4cm_n_mean']:.2f} N, dt {r['dt_s']:g} s, "
+                  f"{r['substeps_per_cm']} substeps/cm")
 
 
 if __name__ == "__main__":

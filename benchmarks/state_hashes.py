@@ -4,7 +4,7 @@
     GEODEM_THREADS=1 python benchmarks/state_hashes.py # the same hashes on one thread
 
 Scenes (CPU, fixed seeds):
-- ``bed``: 2 envs of 2000 beads dropped from the lattice (PHYSICS.md materials, dt 1e-4 s), 1500 substeps;
+- ``bed``: 2 envs of 2000 beads dropped from the lattice (the default materials, dt 1e-4 s), 1500 substeps;
 - ``gripper``: 1 env, 2000 beads around the buried cube with the gripper inserted (dt 2.5e-4 s, beads
   E = 2e6 Pa), settled 600 substeps, then the gripper moves 3 cm forward, turns 15°, closes and lifts 2 cm;
 - ``table``: 2 envs, no beads, the cube on the table, the gripper pushes it and grasps it.
@@ -67,7 +67,8 @@ def scenes() -> dict[str, str]:
     grip = GripperConfig(enabled=True, travel_speed_m_s=0.2, rotation_speed_rad_s=3.0, closing_speed_m_s=0.1,
                          lift_speed_m_s=0.2, stall_force_n=30.0)
     cfg = geodem.SceneConfig(bead=MaterialConfig(youngs_modulus_pa=2e6),
-                             bed=geodem.BedConfig(count=2000, container_x_m=0.22, container_y_m=0.22, gripper_inserted=True),
+                             bed=geodem.BedConfig(count=2000, container_x_m=0.22, container_y_m=0.22,
+                                                  gripper_inserted=True),
                              sim=geodem.SimConfig(dt_s=2.5e-4, num_envs=1, seed=1),
                              objects=ObjectConfig(shapes=("cube",)), gripper=grip)
     sc = geodem.Scene(cfg, progress=False)
@@ -77,7 +78,8 @@ def scenes() -> dict[str, str]:
     _grasp(sc, 0.02)
     out["gripper"] = _digest(_state(sc))
 
-    cfg = geodem.SceneConfig(bed=geodem.BedConfig(count=0, walls=False), sim=geodem.SimConfig(dt_s=2.5e-4, num_envs=2, seed=2),
+    cfg = geodem.SceneConfig(bed=geodem.BedConfig(count=0, walls=False),
+                             sim=geodem.SimConfig(dt_s=2.5e-4, num_envs=2, seed=2),
                              objects=ObjectConfig(shapes=("cube",)), gripper=grip)
     sc = geodem.Scene(cfg, progress=False)
     sc.step(200)

@@ -1,6 +1,6 @@
 """Throughput of the geodem bead engine on the DEM anchors' reference scenes.
 
-Rebuilds settle-4000 / settle-16000 exactly as ../shared/anchors/dem/README.md defines them (lattice
+Builds the reference scenes settle-4000 / settle-16000, which the established DEM engines run too (lattice
 20×20×10 / 40×20×20, pitch 14.5 mm, ±0.2 mm jitter from numpy's default_rng(12345), first layer at
 z = r + 0.5 mm, open box 0.30 × 0.30 / 0.60 × 0.30 m, E = 5e6 Pa, ν = 0.3, e = 0.5, μ = 0.5, dt = 1e-4 s),
 runs 5000 settle steps, then times 5000 more, and prints particle-steps/s of the timed phase (all envs
@@ -10,7 +10,8 @@ floor, kinetic energy at the end, escaped beads (all envs).
   python benchmarks/steps_per_sec.py --scene settle-4000 --threads 2 --json
   python benchmarks/steps_per_sec.py --series --repeats 5     # num_envs 1/4/16 × 4000 beads, interleaved rounds
   python benchmarks/steps_per_sec.py --anchor liggghts        # LIGGGHTS in the same run, ratio
-  python benchmarks/steps_per_sec.py --scene gripper-4000 --vs-bed --repeats 5   # object + moving gripper vs bed only, alternating rounds
+  python benchmarks/steps_per_sec.py --scene gripper-4000 --vs-bed --repeats 5
+                                                              # object + moving gripper vs bed only, alternating rounds
 """
 
 from __future__ import annotations
@@ -40,7 +41,9 @@ SETTLE_STEPS = 5000
 TIMED_STEPS = 5000
 GRIPPER_SETTLE_S = 1.5  # at most, s (gripper-4000)
 REST_KE_PER_BEAD_J = 1e-9  # "at rest" (settle-4000 ends its settle steps near 1e-9 J per bead)
-ANCHORS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "anchors", "dem")
+# LIGGGHTS' input for the same scenes (its read_data file is written from geodem's start lattice)
+LIGGGHTS_DECK = os.path.join(os.path.dirname(os.path.abspath(__file__)), "anchors", "liggghts", "in.settle")
+DIAMETER, DENSITY, BOX_H = 2 * R, 1050.0, 0.40
 
 
 def scene_config(name: str, num_envs: int):
@@ -127,7 +130,8 @@ def run_vs_bed(name: str, num_envs: int, rounds: int, progress: bool) -> dict:
         best = wall if best is None else min(best, wall)
         best_bed = wall_bed if best_bed is None else min(best_bed, wall_bed)
         if progress:
-            print(f"  round {k + 1}/{rounds}: {name} {wall:.2f} s, settle-4000 {wall_bed:.2f} s, ratio {ratios[-1]:.3f}",
+            print(f"  round {k + 1}/{rounds}: {name} {wall:.2f} s, settle-4000 {wall_bed:.2f} s, "
+                  f"ratio {ratios[-1]:.3f}",
                   file=sys.stderr)
     return {**scene_figures(scene, name, _rate(scene, best)), "timed_wall_s": best,
             "bed_only_particle_steps_per_s": _rate(bed, best_bed), "ratio_vs_bed_only": float(np.median(ratios)),
@@ -174,15 +178,33 @@ def run_series(rounds: int, progress: bool) -> list[dict]:
              "efficiency_vs_1_env": float(np.median(rates[:, j] / rates[:, 0]))} for j, scene in enumerate(scenes)]
 
 
+def write_lammps_data(path: str, name: str) -> None:
+    """LAMMPS/LIGGGHTS ``read_data`` file (atom_style granular: id type diameter density x y z) of
+    scene ``name``'s start lattice, the positions geodem starts from; the box is 5 mm wider than the
+    walls so that no atom is lost on its fixed boundary (the walls are fixes at 0 and L)."""
+    from geodem.beds import lattice_positions
+
+    lx, ly, _ = SCENES[name]
+    pos = lattice_positions(scene_config(name, 1).bed, np.random.default_rng(12345)).astype(np.float64)
+    with open(path, "w") as f:
+        f.write(f"geodem reference scene {name}\n\n{len(pos)} atoms\n1 atom types\n\n")
+        f.write(f"-0.005 {lx + 0.005:.6f} xlo xhi\n-0.005 {ly + 0.005:.6f} ylo yhi\n-0.005 {BOX_H:.6f} zlo zhi\n\n")
+        f.write("Atoms\n\n")
+        for idx, (x, y, z) in enumerate(pos, start=1):
+            f.write(f"{idx} 1 {DIAMETER} {DENSITY} {x:.9f} {y:.9f} {z:.9f}\n")
+
+
 def run_liggghts(name: str, ranks: int, repeats: int) -> dict:
-    """LIGGGHTS on the same scene from a writable copy of the anchors folder (best of ``repeats``)."""
+    """LIGGGHTS on the same scene, in a scratch folder (best of ``repeats``)."""
     if shutil.which("liggghts") is None or shutil.which("mpirun") is None:
         raise SystemExit("LIGGGHTS is not installed: apt-get install -y liggghts openmpi-bin")
     lx, ly, _ = SCENES[name]
     work = tempfile.mkdtemp(prefix="geodem-anchor-")
-    shutil.copytree(ANCHORS, os.path.join(work, "dem"))
     root = os.path.join(work, "dem")
-    subprocess.run([sys.executable, "make_scene.py", "scenes"], cwd=root, check=True, capture_output=True)
+    os.makedirs(os.path.join(root, "scenes"))
+    os.makedirs(os.path.join(root, "liggghts"))
+    shutil.copy(LIGGGHTS_DECK, os.path.join(root, "liggghts", "in.settle"))
+    write_lammps_data(os.path.join(root, "scenes", f"{name}.data"), name)
     best = None
     for rep in range(repeats):
         tag = f"out/{name}.np{ranks}.r{rep}"
@@ -254,11 +276,13 @@ def main(argv=None) -> None:
         results[0]["ratio_vs_liggghts"] = results[0]["particle_steps_per_s"] / lig["particle_steps_per_s"]
     for r in results:
         if not args.json:
-            extra = f"  ×{r['ratio_vs_liggghts']:.2f} LIGGGHTS ({r['liggghts_particle_steps_per_s']:.3g})" if "ratio_vs_liggghts" in r else ""
+            extra = (f"  ×{r['ratio_vs_liggghts']:.2f} LIGGGHTS ({r['liggghts_particle_steps_per_s']:.3g})"
+                     if "ratio_vs_liggghts" in r else "")
             eff = f"  eff {r['efficiency_vs_1_env']:.2f}" if "efficiency_vs_1_env" in r else ""
             if "ratio_vs_bed_only" in r:
                 rr = r["ratio_rounds"]
-                eff += f"  ×{r['ratio_vs_bed_only']:.2f} of bed-only (median of {len(rr)} rounds, {min(rr):.2f}–{max(rr):.2f})"
+                eff += (f"  ×{r['ratio_vs_bed_only']:.2f} of bed-only "
+                        f"(median of {len(rr)} rounds, {min(rr):.2f}–{max(rr):.2f})")
             print(f"{r['scene']} envs={r['num_envs']} threads={r['threads']} {r['arch']}: "
                   f"{r['particle_steps_per_s']:.3g} particle-steps/s{eff}{extra} | top {r['bed_top_m']:.4f} m, "
                   f"phi {r['solid_fraction']:.3f}, KE {r['kinetic_energy_j']:.2g} J, escaped {r['escaped']}")

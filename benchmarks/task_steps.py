@@ -64,7 +64,8 @@ def run(physics: str, num_envs: int, steps: int, beads: int, obj: str, seed: int
     env._grasp(np.arange(num_envs))
     grasp = time.perf_counter() - t0
     sc = env.scene
-    return {"mode": mode, "physics": physics, "num_envs": num_envs, "beads": sc.num_beads, "object": obj, "steps": steps,
+    return {"mode": mode, "physics": physics, "num_envs": num_envs, "beads": sc.num_beads, "object": obj,
+            "steps": steps,
             "substeps_per_action": env._unit_substeps, "dt_s": sc.dt, "threads": sc.threads,
             "env_steps_per_s": num_envs * steps / moves, "episode_start_s_per_env": start / num_envs,
             "reset_s_per_env": spent["_draw"] / num_envs, "approach_s_per_env": spent["_approach"] / num_envs,
@@ -91,7 +92,8 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(res))
     else:
-        print(f"{res['mode']}, {res['physics']}: {res['num_envs']} envs × {res['beads']} beads, {res['threads']} threads: "
+        print(f"{res['mode']}, {res['physics']}: {res['num_envs']} envs × {res['beads']} beads, "
+              f"{res['threads']} threads: "
               f"{res['env_steps_per_s']:.2f} env-steps/s ({res['substeps_per_action']} substeps per action); "
               f"episode start {res['episode_start_s_per_env']:.2f} s/env (reset {res['reset_s_per_env']:.2f}, "
               f"approach {res['approach_s_per_env']:.2f}), grasp-and-lift {res['grasp_lift_s_per_env']:.2f} s/env")

@@ -158,7 +158,8 @@ def main(argv=None) -> int:
     if opts.baseline_iterations:
         base_dir = run_dir.rstrip("/") + "_base"
         shutil.rmtree(base_dir, ignore_errors=True)
-        results["base"] = run(_with(_with(train_argv, "--iterations", str(opts.baseline_iterations)), "--run-dir", base_dir))
+        results["base"] = run(_with(_with(train_argv, "--iterations", str(opts.baseline_iterations)),
+                                    "--run-dir", base_dir))
     shutil.rmtree(run_dir, ignore_errors=True)
     results["full"] = run(train_argv)
     full = results["full"]
@@ -180,7 +181,8 @@ def main(argv=None) -> int:
         per = f"{1e6 * s / n:15.1f}" if n > 0 else f"{'':15s}"
         print(f"{k:12s} {s:9.1f} {100 * s / max(shown['wall_s'], 1e-9):5.1f}% {n:13d} {per}")
     print(f"{'total':12s} {shown['wall_s']:9.1f}        {sum(shown['env_substeps'].values()):13d}")
-    print(f"{shown['env_steps']} env steps in {shown['wall_s']:.1f} s: {results['env_steps_per_hour']:.0f} env steps/hour "
+    print(f"{shown['env_steps']} env steps in {shown['wall_s']:.1f} s: "
+          f"{results['env_steps_per_hour']:.0f} env steps/hour "
           f"({info.threads} threads)")
     if opts.json:
         print(json.dumps(results))

@@ -1,5 +1,5 @@
 """A finger drives into a buried object: the gripper, inserted at working depth in a settled bed,
-moves straight forward; the object lies ahead of its left finger (the episode layout of PHYSICS.md).
+moves straight forward; the object lies ahead of its left finger (the task's episode layout, docs/task.md).
 
     python examples/buried_push.py --object cube [--json] [--beads 4000]
 

@@ -3,7 +3,7 @@
     python examples/replay_episode.py --out replay.html [--beads 4000] [--object cube] [--png shot.png] [--json]
 
 The gripper is inserted at working depth with the object 0.10 m ahead of one finger (the episode
-layout of PHYSICS.md). It moves forward in 1 cm steps until that finger reads the force threshold
+layout, docs/task.md). It moves forward in 1 cm steps until that finger reads the force threshold
 (or ``--forward`` steps), swings 90° about that finger in 15° steps so that the other finger comes
 round in front of the object, closes until the object (or a bead trapped against it) pushes back
 with the force limit, and lifts 0.15 m in 1 cm steps. A frame is captured after every action step,
@@ -98,7 +98,8 @@ def run(out, name: str = "cube", beads: int = 4000, seed: int = 0, forward: int 
     out = Path(out)
     size = rec.save(out)
     res = {"path": str(out), "bytes": size, "frames": rec.saved_frames, "captured": len(rec),
-           "bytes_per_frame": None, "object": name, "n_beads": beads, "beads_drawn_last_frame": int(len(rec.frames[-1].q_pos)),
+           "bytes_per_frame": None, "object": name, "n_beads": beads,
+           "beads_drawn_last_frame": int(len(rec.frames[-1].q_pos)),
            "steps": steps, "lifted": bool(rise >= 0.08 and between), "object_rise_m": rise,
            "elapsed_s": round(time.perf_counter() - t0, 1)}
     empty = len(viz.viewer_html().encode("utf-8"))  # the viewer alone
@@ -121,16 +122,18 @@ def main(argv=None) -> None:
     ap.add_argument("--max-frames", type=int, default=None, help="keep at most this many evenly spaced frames")
     ap.add_argument("--color-by", choices=["depth", "speed"], default="depth")
     ap.add_argument("--full-bed", action="store_true", help="draw every bead (default: the bed cut open at the object)")
-    ap.add_argument("--png", default=None, help="also save a headless-Chromium screenshot of the grasp (before the lift) here")
+    ap.add_argument("--png", default=None,
+                    help="also save a headless-Chromium screenshot of the grasp (before the lift) here")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    res = run(args.out, args.object, args.beads, args.seed, args.forward, args.max_beads, args.max_frames, args.full_bed,
-              args.color_by, args.png, progress=not args.json)
+    res = run(args.out, args.object, args.beads, args.seed, args.forward, args.max_beads, args.max_frames,
+              args.full_bed, args.color_by, args.png, progress=not args.json)
     if args.json:
         print(json.dumps(res))
     else:
-        print(f"{res['path']}: {res['bytes'] / 1e6:.2f} MB, {res['frames']} frames (≈{res['bytes_per_frame'] / 1e3:.0f} kB a "
-              f"frame); {res['object']} {'lifted' if res['lifted'] else 'not lifted'}, rose {res['object_rise_m']:.3f} m")
+        print(f"{res['path']}: {res['bytes'] / 1e6:.2f} MB, {res['frames']} frames "
+              f"(≈{res['bytes_per_frame'] / 1e3:.0f} kB a frame); "
+              f"{res['object']} {'lifted' if res['lifted'] else 'not lifted'}, rose {res['object_rise_m']:.3f} m")
 
 
 if __name__ == "__main__":

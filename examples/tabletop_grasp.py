@@ -4,7 +4,7 @@
 
 The object rests in its most stable pose; the open gripper descends around it to the working depth
 (fingertips 15 mm above the table), closes until the object pushes back with the force limit, then
-lifts 0.15 m. Success as in PHYSICS.md: the object's centre rose by at least 0.08 m and lies between
+lifts 0.15 m. Success as the task judges it (docs/task.md): the object's centre rose by at least 0.08 m and lies between
 the fingers. With --json the result is one JSON object on the last line of stdout.
 """
 

@@ -96,7 +96,8 @@ class BedBank:
     ``beds`` maps array names to arrays with a leading bed index: x, v, w (bank, N, 3) and the
     contact history (``nbr_count``, ``nbr``, ``shear``, ``wall_shear``, ``x_ref``); with objects also
     ``object_index`` (into ``objects.shapes``) and ``obj_x``, ``obj_q``, ``obj_v``, ``obj_w`` with the
-    beads' clump-sphere lists (``bc_count``, ``bc_nbr``, ``bc_shear``) and the clump contact history (``cl_*``); with a gripper its ``gr_pos``, ``gr_yaw``, ``gr_open``. Bed b
+    beads' clump-sphere lists (``bc_count``, ``bc_nbr``, ``bc_shear``) and the clump contact history (``cl_*``);
+    with a gripper its ``gr_pos``, ``gr_yaw``, ``gr_open``. Bed b
     holds object ``shapes[b % len(shapes)]`` ahead of the left (even ``b // len(shapes)``) or the right
     (odd) finger.
     """

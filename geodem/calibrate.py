@@ -22,7 +22,7 @@ from dataclasses import replace
 import numpy as np
 
 from .beds import PHYSICS_VERSION
-from .config import BedConfig, GripperConfig, SceneConfig, SimConfig
+from .config import BedConfig, SceneConfig, SimConfig
 
 __all__ = ["CALIBRATION_TRAJECTORY", "drag", "calibrate", "summary", "main"]
 
@@ -35,7 +35,7 @@ CALIBRATION_TRAJECTORY: tuple[tuple[float, float, float], ...] = (
 
 def calibration_scene_config(seed: int = 0, bed: BedConfig | None = None, sim: SimConfig | None = None,
                              base: SceneConfig | None = None, beds: int = 1) -> SceneConfig:
-    """The default bed (PHYSICS.md) — or ``base``'s materials, bed, time step and gripper (a task
+    """The default bed (docs/physics.md) — or ``base``'s materials, bed, time step and gripper (a task
     preset) — settled around the inserted gripper, no object: a bank of ``beds`` beds, one env each."""
     base = base or SceneConfig()
     bed = replace(bed or base.bed, initial="settled", bank_size=beds, gripper_inserted=True)
@@ -62,9 +62,10 @@ def drag(scene, trajectory, env=0, quantity: str = "grouped", progress: bool = F
     return out if np.ndim(env) else out[0]
 
 
-def calibrate(seed: int = 0, quantity: str = "grouped", trajectory=CALIBRATION_TRAJECTORY, bed: BedConfig | None = None,
-              sim: SimConfig | None = None, progress: bool = True, base: SceneConfig | None = None, beds: int = 1) -> dict:
-    """Calibrate the threshold on ``beds`` settled beds (default: PHYSICS.md's bed; ``base``: a
+def calibrate(seed: int = 0, quantity: str = "grouped", trajectory=CALIBRATION_TRAJECTORY,
+              bed: BedConfig | None = None, sim: SimConfig | None = None, progress: bool = True,
+              base: SceneConfig | None = None, beds: int = 1) -> dict:
+    """Calibrate the threshold on ``beds`` settled beds (default: the default bed; ``base``: a
     preset's scene config), each dragged along ``trajectory``: a single bed's largest force is a
     chaotic quantity, so the result reports every bed's maximum, their mean and spread, and the
     threshold above the largest of them. Returns the figures as a dict."""
@@ -97,7 +98,8 @@ def calibrate(seed: int = 0, quantity: str = "grouped", trajectory=CALIBRATION_T
 
 def summary(res: dict) -> str:
     """One line: the per-bed maxima's mean, spread and maximum, and the threshold."""
-    spread = f" (mean {res['per_bed_mean_n']:.2f} ± {res['per_bed_std_n']:.2f} N over {res['beds']} beds)" if res["beds"] > 1 else ""
+    spread = (f" (mean {res['per_bed_mean_n']:.2f} ± {res['per_bed_std_n']:.2f} N over {res['beds']} beds)"
+              if res["beds"] > 1 else "")
     return (f"largest {res['quantity']} contact force while dragging {len(res['trajectory'])} steps through "
             f"{res['n_beads']} beads: {res['max_force_n']:.2f} N{spread} -> threshold {res['threshold_n']} N")
 

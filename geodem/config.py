@@ -3,7 +3,7 @@
 ``SceneConfig`` bundles a bead ``MaterialConfig``, a wall ``MaterialConfig``, a ``BedConfig`` and a
 ``SimConfig``. Every value is checked by :func:`validate`, which raises :class:`ConfigError` naming
 the field and its allowed range; the time step is checked against the beads' Rayleigh time step.
-Defaults are PHYSICS.md's.
+Defaults are the reference parameters (docs/physics.md).
 """
 
 from __future__ import annotations
@@ -132,7 +132,7 @@ class ObjectConfig:
 
 @dataclass(frozen=True)
 class GripperConfig:
-    """The kinematic parallel gripper with two capsule fingers (PHYSICS.md defaults)."""
+    """The kinematic parallel gripper with two capsule fingers (reference defaults, docs/physics.md)."""
 
     enabled: bool = False
     finger_radius_m: float = 0.014
@@ -190,7 +190,8 @@ _GRASP_MODE_FACTOR = 10.0
 
 
 def validate_object_step(cfg: "SceneConfig", lightest_mass_kg: float) -> None:
-    """Where the gripper can squeeze an object (or there are no beads), dt must not exceed ``sim.dt_safety`` × the object's contact period at the
+    """Where the gripper can squeeze an object (or there are no beads), dt must not exceed ``sim.dt_safety`` ×
+    the object's contact period at the
     gripper's force limit (the largest designed load) for the lightest object of the scene, divided
     by the grasp-mode factor (10, measured). Applies beside the beads' check when a gripper can grasp."""
     if cfg.bed.count > 0 and not cfg.gripper.enabled:
@@ -201,7 +202,8 @@ def validate_object_step(cfg: "SceneConfig", lightest_mass_kg: float) -> None:
     if cfg.sim.dt_s > limit:
         raise ConfigError(
             f"sim.dt_s = {cfg.sim.dt_s:g} s is above the stable step: allowed (0, {limit:.3g}] s (= sim.dt_safety "
-            f"{cfg.sim.dt_safety:g} × grasp contact period {t_c:.3g} s of the lightest object, {lightest_mass_kg:g} kg, "
+            f"{cfg.sim.dt_safety:g} × grasp contact period {t_c:.3g} s of the lightest object, "
+            f"{lightest_mass_kg:g} kg, "
             f"at the gripper's force limit)")
 
 
@@ -220,15 +222,19 @@ def _positive(name: str, v) -> None:
 
 def _integer(name: str, v, lo: int, hi: int | None = None) -> None:
     ok = isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= lo and (hi is None or v <= hi)
-    _check(ok, name, v, f"an integer in [{lo}, {hi if hi is not None else '∞'})" if hi is None else f"an integer in [{lo}, {hi}]")
+    _check(ok, name, v,
+           f"an integer in [{lo}, {hi if hi is not None else '∞'})" if hi is None else f"an integer in [{lo}, {hi}]")
 
 
 def _validate_material(prefix: str, m: MaterialConfig) -> None:
     _positive(f"{prefix}.youngs_modulus_pa", m.youngs_modulus_pa)
-    _check(_finite(m.poisson_ratio) and 0.0 <= m.poisson_ratio < 0.5, f"{prefix}.poisson_ratio", m.poisson_ratio, "[0, 0.5)")
+    _check(_finite(m.poisson_ratio) and 0.0 <= m.poisson_ratio < 0.5, f"{prefix}.poisson_ratio", m.poisson_ratio,
+           "[0, 0.5)")
     _check(_finite(m.restitution) and 0.0 < m.restitution <= 1.0, f"{prefix}.restitution", m.restitution, "(0, 1]")
-    _check(_finite(m.sliding_friction) and m.sliding_friction >= 0.0, f"{prefix}.sliding_friction", m.sliding_friction, "[0, ∞)")
-    _check(_finite(m.rolling_friction) and m.rolling_friction >= 0.0, f"{prefix}.rolling_friction", m.rolling_friction, "[0, ∞)")
+    _check(_finite(m.sliding_friction) and m.sliding_friction >= 0.0, f"{prefix}.sliding_friction", m.sliding_friction,
+           "[0, ∞)")
+    _check(_finite(m.rolling_friction) and m.rolling_friction >= 0.0, f"{prefix}.rolling_friction", m.rolling_friction,
+           "[0, ∞)")
     _positive(f"{prefix}.density_kg_m3", m.density_kg_m3)
 
 
@@ -253,7 +259,8 @@ def _validate_bed(bed: BedConfig) -> None:
     _check(_finite(bed.lattice_gap_m) and bed.lattice_gap_m >= 0, "bed.lattice_gap_m", bed.lattice_gap_m, "[0, ∞)")
     _check(
         _finite(bed.lattice_jitter_m) and 0 <= bed.lattice_jitter_m <= 0.5 * bed.lattice_gap_m,
-        "bed.lattice_jitter_m", bed.lattice_jitter_m, f"[0, lattice_gap_m / 2 = {0.5 * bed.lattice_gap_m:g}] (no initial overlap)",
+        "bed.lattice_jitter_m", bed.lattice_jitter_m,
+        f"[0, lattice_gap_m / 2 = {0.5 * bed.lattice_gap_m:g}] (no initial overlap)",
     )
     _check(bed.initial in ("lattice", "settled"), "bed.initial", bed.initial, '"lattice" or "settled"')
     _integer("bed.bank_size", bed.bank_size, 1, 4096)
@@ -266,9 +273,12 @@ def _validate_bed(bed: BedConfig) -> None:
     span_x = (nx - 1) * pitch + 2 * (r + bed.lattice_jitter_m)
     span_y = (ny - 1) * pitch + 2 * (r + bed.lattice_jitter_m)
     if bed.count > 0:
-        _check(nx >= 1 and span_x <= bed.container_x_m, "bed.container_x_m", bed.container_x_m, f">= {span_x:g} m for a lattice row of {nx} beads")
-        _check(ny >= 1 and span_y <= bed.container_y_m, "bed.container_y_m", bed.container_y_m, f">= {span_y:g} m for a lattice row of {ny} beads")
-        _check(nx * ny * nz >= bed.count, "bed.count", bed.count, f"<= {nx * ny * nz} (sites of lattice {nx}×{ny}×{nz})")
+        _check(nx >= 1 and span_x <= bed.container_x_m, "bed.container_x_m", bed.container_x_m,
+               f">= {span_x:g} m for a lattice row of {nx} beads")
+        _check(ny >= 1 and span_y <= bed.container_y_m, "bed.container_y_m", bed.container_y_m,
+               f">= {span_y:g} m for a lattice row of {ny} beads")
+        _check(nx * ny * nz >= bed.count, "bed.count", bed.count,
+               f"<= {nx * ny * nz} (sites of lattice {nx}×{ny}×{nz})")
 
 
 def _validate_sim(sim: SimConfig) -> None:
@@ -278,7 +288,8 @@ def _validate_sim(sim: SimConfig) -> None:
     ok = len(sim.gravity_m_s2) == 3 and all(_finite(g) for g in sim.gravity_m_s2)
     _check(ok, "sim.gravity_m_s2", sim.gravity_m_s2, "three finite numbers (m/s²)")
     _check(_finite(sim.dt_safety) and 0 < sim.dt_safety <= 1.0, "sim.dt_safety", sim.dt_safety, "(0, 1]")
-    _check(_finite(sim.skin_fraction) and 0 < sim.skin_fraction <= 1.0, "sim.skin_fraction", sim.skin_fraction, "(0, 1] of the bead diameter")
+    _check(_finite(sim.skin_fraction) and 0 < sim.skin_fraction <= 1.0, "sim.skin_fraction", sim.skin_fraction,
+           "(0, 1] of the bead diameter")
     _integer("sim.max_neighbors", sim.max_neighbors, 1, 128)
     _check(sim.contact_lists in ("half", "full"), "sim.contact_lists", sim.contact_lists, "'half' or 'full'")
     _positive("sim.max_speed_m_s", sim.max_speed_m_s)
@@ -291,9 +302,12 @@ def _validate_sim(sim: SimConfig) -> None:
 def _validate_parts(cfg: SceneConfig) -> None:
     for name in ("bead_object", "bead_finger", "object_wall", "object_finger"):
         pc = getattr(cfg.pairs, name)
-        _check(_finite(pc.restitution) and 0.0 < pc.restitution <= 1.0, f"pairs.{name}.restitution", pc.restitution, "(0, 1]")
-        _check(_finite(pc.sliding_friction) and pc.sliding_friction >= 0, f"pairs.{name}.sliding_friction", pc.sliding_friction, "[0, ∞)")
-        _check(_finite(pc.rolling_friction) and pc.rolling_friction >= 0, f"pairs.{name}.rolling_friction", pc.rolling_friction, "[0, ∞)")
+        _check(_finite(pc.restitution) and 0.0 < pc.restitution <= 1.0, f"pairs.{name}.restitution", pc.restitution,
+               "(0, 1]")
+        _check(_finite(pc.sliding_friction) and pc.sliding_friction >= 0, f"pairs.{name}.sliding_friction",
+               pc.sliding_friction, "[0, ∞)")
+        _check(_finite(pc.rolling_friction) and pc.rolling_friction >= 0, f"pairs.{name}.rolling_friction",
+               pc.rolling_friction, "[0, ∞)")
     ob = cfg.objects
     if ob.shapes:
         from . import shapes as _shapes
@@ -311,8 +325,10 @@ def _validate_parts(cfg: SceneConfig) -> None:
     for name in ("finger_radius_m", "finger_length_m", "max_opening_m", "travel_speed_m_s", "rotation_speed_rad_s",
                  "closing_speed_m_s", "force_limit_n", "stall_force_n", "lift_height_m", "lift_speed_m_s"):
         _positive(f"gripper.{name}", getattr(g, name))
-    _check(g.finger_length_m > 2 * g.finger_radius_m, "gripper.finger_length_m", g.finger_length_m, f"> 2 × finger_radius_m = {2 * g.finger_radius_m:g}")
-    _check(g.max_opening_m > 2 * g.finger_radius_m, "gripper.max_opening_m", g.max_opening_m, f"> 2 × finger_radius_m = {2 * g.finger_radius_m:g}")
+    _check(g.finger_length_m > 2 * g.finger_radius_m, "gripper.finger_length_m", g.finger_length_m,
+           f"> 2 × finger_radius_m = {2 * g.finger_radius_m:g}")
+    _check(g.max_opening_m > 2 * g.finger_radius_m, "gripper.max_opening_m", g.max_opening_m,
+           f"> 2 × finger_radius_m = {2 * g.finger_radius_m:g}")
     _validate_material("gripper.material", g.material)
     vmax = cfg.sim.max_speed_m_s  # fingers no faster than the beads' speed guard (finger_near)
     for name in ("travel_speed_m_s", "closing_speed_m_s", "lift_speed_m_s"):
@@ -337,7 +353,8 @@ def _validate_layout(lay: EpisodeLayout) -> None:
         _check(_finite(v) and v >= 0, f"layout.{name}", v, ">= 0 m")
     _check(_finite(lay.tip_height_m) and lay.tip_height_m > 0, "layout.tip_height_m", lay.tip_height_m, "> 0 m")
     _check(_finite(lay.start_x_frac) and 0 < lay.start_x_frac < 1, "layout.start_x_frac", lay.start_x_frac, "(0, 1)")
-    _check(_finite(lay.miss_distance_m) and lay.miss_distance_m > 0, "layout.miss_distance_m", lay.miss_distance_m, "> 0 m")
+    _check(_finite(lay.miss_distance_m) and lay.miss_distance_m > 0, "layout.miss_distance_m", lay.miss_distance_m,
+           "> 0 m")
     _integer("layout.shake_cycles", lay.shake_cycles, 0, 1000)
     _check(lay.pose in POSES, "layout.pose", lay.pose, " or ".join(POSES))
 

@@ -1,4 +1,4 @@
-"""Episode geometry of the retrieval task (PHYSICS.md, "Episode geometry"), in SI units.
+"""Episode geometry of the retrieval task (docs/task.md), in SI units.
 
 The gripper starts at ``start_xy`` facing +x (its forward axis), its closing axis along y, fingers
 at y = ±opening/2. The object rests on the floor in its most stable pose (``pose="stable"``, the
@@ -25,7 +25,7 @@ POSES = {"stable": resting_orientation, "largest-face": largest_face_orientation
 
 @dataclass(frozen=True)
 class EpisodeLayout:
-    """Numbers of the episode geometry (PHYSICS.md defaults)."""
+    """Numbers of the episode geometry (the task's defaults, docs/task.md)."""
 
     ahead_m: float = 0.10
     lateral_m: float = 0.02

@@ -1,4 +1,4 @@
-"""Meshes of the 13 objects of PHYSICS.md, built with trimesh at their sizes (m), and their masses.
+"""Meshes of the paper's 13 objects, built with trimesh at their sizes (m), and their masses.
 
 ``SPEC`` maps each snake_case name to (mesh builder, mass in kg); :mod:`geodem.shapes` turns them
 into :class:`geodem.shapes.RigidShape` objects (body frame, mass properties, clumps).
@@ -122,7 +122,8 @@ def _revolve(profile, segments: int, ax: float = 1.0, ay: float = 1.0) -> trimes
     ``ax``/``ay`` scale x/y, giving an elliptic cross-section.
     """
     phi = 2.0 * math.pi * np.arange(segments) / segments
-    rings = [np.column_stack([ax * rho * np.cos(phi), ay * rho * np.sin(phi), np.full(segments, z)]) for rho, z in profile]
+    rings = [np.column_stack([ax * rho * np.cos(phi), ay * rho * np.sin(phi), np.full(segments, z)])
+             for rho, z in profile]
     return _loft(rings, start=(0.0, 0.0, profile[0][1]), end=(0.0, 0.0, profile[-1][1]))
 
 
@@ -131,7 +132,8 @@ def _rounded_rect(lx: float, ly: float, radius: float, per_corner: int = 7) -> n
     for cx, cy, a0 in ((1, 1, 0.0), (-1, 1, 90.0), (-1, -1, 180.0), (1, -1, 270.0)):
         ang = np.radians(a0 + np.linspace(0.0, 90.0, per_corner))
         pts.append(
-            np.column_stack([cx * (0.5 * lx - radius) + radius * np.cos(ang), cy * (0.5 * ly - radius) + radius * np.sin(ang)])
+            np.column_stack([cx * (0.5 * lx - radius) + radius * np.cos(ang),
+                             cy * (0.5 * ly - radius) + radius * np.sin(ang)])
         )
     return np.concatenate(pts)
 

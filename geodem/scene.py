@@ -48,7 +48,8 @@ class Scene:
         ref_mass = min((sh.mass_kg for sh in self._shapes.values()), default=0.1)
         if self._shapes:
             validate_object_step(cfg, ref_mass)
-        self._engine = BeadEngine(cfg, threads=info.threads, driver=driver, max_clump=max_clump, ref_object_mass=ref_mass)
+        self._engine = BeadEngine(cfg, threads=info.threads, driver=driver, max_clump=max_clump,
+                                  ref_object_mass=ref_mass)
         self.object_names: list[str | None] = [None] * cfg.sim.num_envs  # the object placed in each env
         self._rng = np.random.default_rng(np.random.SeedSequence([cfg.sim.seed, 0x5EED]))
         self._bank = BedBank(cfg, progress=progress) if cfg.bed.initial == "settled" else None
@@ -130,7 +131,8 @@ class Scene:
         """Restore the initial state of the given envs (all if None); other envs are not touched.
 
         With ``bed.initial == "settled"`` each env gets a bed drawn from the bank (seeded by
-        ``sim.seed``, or bank indices ``beds``, one per env id; contact history included). Otherwise env e gets a fresh start seeded by
+        ``sim.seed``, or bank indices ``beds``, one per env id; contact history included).
+        Otherwise env e gets a fresh start seeded by
         (seed, e): its object (if any) at the episode layout of index e (``config.layout``, :mod:`geodem.layout`), the
         gripper at the layout's start (inserted at working depth if ``bed.gripper_inserted``, else
         above the box), and the jittered lattice of beads with the sites they occupy removed.
@@ -164,9 +166,9 @@ class Scene:
             from .layout import make_layout
 
             for _ in range(50):  # a long object at some yaws would start in a wall or a finger: draw again
-                layout = make_layout(e, rng, cfg.objects.shapes, self._shapes, self._clumps, cfg.objects.sphere_radius_m,
-                                     (cfg.bed.container_x_m, cfg.bed.container_y_m), cfg.gripper.max_opening_m,
-                                     cfg.layout)
+                layout = make_layout(e, rng, cfg.objects.shapes, self._shapes, self._clumps,
+                                     cfg.objects.sphere_radius_m, (cfg.bed.container_x_m, cfg.bed.container_y_m),
+                                     cfg.gripper.max_opening_m, cfg.layout)
                 self.set_object([e], layout.object_name, layout.object_pos, layout.object_quat)
                 centres, rc = self.clump_spheres(e)
                 if self._layout_clear(centres, rc, layout):
@@ -174,7 +176,8 @@ class Scene:
             blocked.append((centres, cfg.bed.bead_radius_m + rc + cfg.bed.lattice_gap_m))
         if cfg.gripper.enabled:
             g = cfg.gripper
-            start = layout.gripper_pos if layout is not None else (0.2 * cfg.bed.container_x_m, 0.5 * cfg.bed.container_y_m, 0.015)
+            start = (layout.gripper_pos if layout is not None
+                     else (0.2 * cfg.bed.container_x_m, 0.5 * cfg.bed.container_y_m, 0.015))
             z_tip = start[2] if cfg.bed.gripper_inserted else cfg.bed.container_height_m
             self.set_gripper([e], (start[0], start[1], z_tip), 0.0)
             origins, _ = self.finger_frames()
@@ -240,7 +243,8 @@ class Scene:
         ids = self._env_ids(env_ids)
         states = self._engine.env_states(ids)
         for st, e in zip(states, ids):
-            st.update(object_name=self.object_names[e], substeps=int(self.substeps[e]), bed_index=int(self.bed_index[e]))
+            st.update(object_name=self.object_names[e], substeps=int(self.substeps[e]),
+                      bed_index=int(self.bed_index[e]))
         return states
 
     def set_env_states(self, env_ids, states) -> None:
@@ -250,7 +254,8 @@ class Scene:
             raise ConfigError(f"states has {len(states)} entries: allowed one per env id ({len(ids)})")
         self._engine.set_env_states(ids, states)
         for st, e in zip(states, ids):
-            self.object_names[e], self.substeps[e], self.bed_index[e] = st["object_name"], st["substeps"], st["bed_index"]
+            self.object_names[e], self.substeps[e], self.bed_index[e] = (st["object_name"], st["substeps"],
+                                                                         st["bed_index"])
 
     def set_beads(self, env_ids, positions, velocities=None, angular_velocities=None) -> None:
         """Place beads by hand: arrays (len(env_ids), N, 3) or (N, 3) for all listed envs, SI.
@@ -260,7 +265,8 @@ class Scene:
         ids = self._env_ids(env_ids)
         shape = (len(ids), self.num_beads, 3)
         arrays = []
-        for name, a in (("positions", positions), ("velocities", velocities), ("angular_velocities", angular_velocities)):
+        for name, a in (("positions", positions), ("velocities", velocities),
+                        ("angular_velocities", angular_velocities)):
             a = np.zeros(shape) if a is None else np.asarray(a, dtype=np.float64)
             if a.shape not in ((self.num_beads, 3), shape):
                 raise ConfigError(f"{name} must have shape {(self.num_beads, 3)} or {shape}")
@@ -272,7 +278,8 @@ class Scene:
             self._engine.set_env(int(e), arrays[0][k], arrays[1][k], arrays[2][k])
             self.substeps[e] = 0
 
-    def settle(self, max_time_s: float, ke_per_bead_j: float = 0.0, progress: bool = True, desc: str = "settling") -> float:
+    def settle(self, max_time_s: float, ke_per_bead_j: float = 0.0, progress: bool = True,
+               desc: str = "settling") -> float:
         """Run until ``max_time_s`` has passed (or every env's kinetic energy per bead is below
         ``ke_per_bead_j``, checked every 0.05 s); returns the simulated time spent, s."""
         from tqdm.auto import tqdm
@@ -359,7 +366,8 @@ class Scene:
         quaternion (w, x, y, z) of its principal body frame, velocity (m/s), angular velocity (rad/s)."""
         sh = self.shape(name)
         vals = {f: _finite_vec(f, a, n) for f, a, n in (("position", position, 3), ("orientation", orientation, 4),
-                                                        ("velocity", velocity, 3), ("angular_velocity", angular_velocity, 3))}
+                                                        ("velocity", velocity, 3),
+                                                        ("angular_velocity", angular_velocity, 3))}
         if np.linalg.norm(vals["orientation"]) < 1e-6:
             raise ConfigError("orientation is out of range: allowed a non-zero quaternion (w, x, y, z)")
         for e in self._env_ids(env_ids):

@@ -12,7 +12,7 @@ Body frame convention
     each non-degenerate axis has its largest component positive, and z = x × y (right-handed).
     The frame depends only on the mesh, so it is deterministic.
 
-Objects (PHYSICS.md; sizes and masses fixed)
+Objects (the paper's; sizes and masses fixed)
     :data:`TRAIN_OBJECTS` = cube, long_cuboid, ball, pentagram, l_shape, tomato_soup_can,
     potted_meat_can; :data:`UNSEEN_OBJECTS` = clamp, toy_banana, utility_knife, screwdriver,
     chocolate_box, coconut_water_can (shapes approximated, see the ``_build_*`` functions);
@@ -381,7 +381,8 @@ def _surface_candidates(tris: np.ndarray, pitch: float) -> tuple[np.ndarray, np.
         uu, vv = np.meshgrid(u, v, indexing="ij")
         uu, vv = uu.ravel(), vv.ravel()
         with np.errstate(divide="ignore", invalid="ignore"):
-            lim = np.where(uu <= cu, cv * uu / cu if cu > 0 else cv, cv * (length - uu) / (length - cu) if cu < length else cv)
+            lim = np.where(uu <= cu, cv * uu / cu if cu > 0 else cv,
+                           cv * (length - uu) / (length - cu) if cu < length else cv)
         inside = vv <= lim
         if not inside.any():
             pts.append(((p0 + p1 + p2) / 3.0)[None])
@@ -479,7 +480,8 @@ def _sharp_features(mesh: trimesh.Trimesh, pitch: float, angle_deg: float = 20.0
         other = edges.ravel()[slots ^ 1]  # the far end of each of the two edges
         d1 = verts[other[:, 0]] - verts[vids[two]]
         d2 = verts[vids[two]] - verts[other[:, 1]]
-        cosang = np.einsum("ij,ij->i", d1, d2) / np.maximum(np.linalg.norm(d1, axis=1) * np.linalg.norm(d2, axis=1), 1e-300)
+        cosang = np.einsum("ij,ij->i", d1, d2) / np.maximum(np.linalg.norm(d1, axis=1) * np.linalg.norm(d2, axis=1),
+                                                            1e-300)
         corner[two] = cosang < math.cos(math.radians(30.0))
     vpts = verts[vids]
     vn = np.asarray(mesh.vertex_normals, dtype=np.float64)[vids]
@@ -685,7 +687,7 @@ def _get_cached(name: str) -> RigidShape:
 
 
 def get(name: str) -> RigidShape:
-    """The named object of PHYSICS.md (one of :data:`ALL_OBJECTS`), built once and cached."""
+    """The named object (one of :data:`ALL_OBJECTS`), built once and cached."""
     if not isinstance(name, str) or name not in SPEC:
         raise ConfigError(f"object = {name!r} is out of range: allowed one of {', '.join(ALL_OBJECTS)}")
     return _get_cached(name)
@@ -696,7 +698,8 @@ def get(name: str) -> RigidShape:
 # ----------------------------------------------------------------------------------------------
 
 
-def from_mesh(mesh_or_path, mass: float | None = None, density: float | None = None, name: str | None = None) -> RigidShape:
+def from_mesh(mesh_or_path, mass: float | None = None, density: float | None = None,
+              name: str | None = None) -> RigidShape:
     """A :class:`RigidShape` from a ``trimesh.Trimesh`` or a mesh file (STL, OBJ, PLY, …).
 
     Units: the mesh must be in **metres**. A mesh larger than 2 m or smaller than 5 mm overall is
@@ -719,8 +722,10 @@ def from_mesh(mesh_or_path, mass: float | None = None, density: float | None = N
             f"{field_name}: give exactly one of mass (kg) or density (kg/m³); got mass={mass!r}, density={density!r}"
         )
     for nm, v in (("mass", mass), ("density", density)):
-        if v is not None and not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
-            raise ConfigError(f"{nm} = {v!r} is out of range: allowed a finite number > 0 ({'kg' if nm == 'mass' else 'kg/m³'})")
+        if v is not None and not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                                  and v > 0):
+            raise ConfigError(f"{nm} = {v!r} is out of range: allowed a finite number > 0 "
+                              f"({'kg' if nm == 'mass' else 'kg/m³'})")
 
     if isinstance(mesh_or_path, trimesh.Trimesh):
         src = mesh_or_path
@@ -728,7 +733,8 @@ def from_mesh(mesh_or_path, mass: float | None = None, density: float | None = N
     elif isinstance(mesh_or_path, (str, os.PathLike)):
         path = os.fspath(mesh_or_path)
         if not os.path.isfile(path):
-            raise ConfigError(f"mesh = {path!r} is out of range: allowed an existing mesh file (STL, OBJ, PLY) or a trimesh.Trimesh")
+            raise ConfigError(f"mesh = {path!r} is out of range: allowed an existing mesh file (STL, OBJ, PLY) "
+                              f"or a trimesh.Trimesh")
         try:
             src = trimesh.load(path, force="mesh")
         except Exception as exc:  # trimesh raises many kinds for unreadable files
@@ -737,12 +743,14 @@ def from_mesh(mesh_or_path, mass: float | None = None, density: float | None = N
             raise ConfigError(f"mesh = {path!r} did not load as a single triangle mesh (got {type(src).__name__})")
         default_name = os.path.splitext(os.path.basename(path))[0]
     else:
-        raise ConfigError(f"mesh = {type(mesh_or_path).__name__} is out of range: allowed a trimesh.Trimesh or a path to a mesh file")
+        raise ConfigError(f"mesh = {type(mesh_or_path).__name__} is out of range: "
+                          f"allowed a trimesh.Trimesh or a path to a mesh file")
     label = name if name is not None else default_name
 
     if len(src.faces) == 0:
         raise ConfigError(f"mesh {label!r} has no faces: allowed a closed (watertight) triangle mesh")
-    mesh = trimesh.Trimesh(vertices=np.asarray(src.vertices, dtype=np.float64), faces=np.asarray(src.faces), process=True)
+    mesh = trimesh.Trimesh(vertices=np.asarray(src.vertices, dtype=np.float64), faces=np.asarray(src.faces),
+                           process=True)
     if not np.all(np.isfinite(mesh.vertices)):
         raise ConfigError(f"mesh {label!r} has non-finite vertex coordinates")
     n0 = len(mesh.faces)
@@ -752,7 +760,8 @@ def from_mesh(mesh_or_path, mass: float | None = None, density: float | None = N
     if len(mesh.faces) < n0:
         warnings.warn(f"mesh {label!r}: dropped {n0 - len(mesh.faces)} degenerate or duplicate faces", stacklevel=2)
     if len(mesh.faces) < 4:
-        raise ConfigError(f"mesh {label!r} is degenerate ({len(mesh.faces)} non-degenerate faces): allowed a closed solid")
+        raise ConfigError(f"mesh {label!r} is degenerate ({len(mesh.faces)} non-degenerate faces): "
+                          f"allowed a closed solid")
 
     size = float(np.max(mesh.extents))
     if size > _MAX_SIZE_M or size < _MIN_SIZE_M:

@@ -70,8 +70,9 @@ def main(argv=None) -> int:
     print(f"{args.physics}: {summary(res)}")
     if args.write:
         data = _load()
-        data[args.physics] = {k: res[k] for k in ("physics_version", "threshold_n", "max_force_n", "beds", "per_bed_max_n",
-                                                  "per_bed_mean_n", "per_bed_std_n", "quantity", "n_beads", "seed")}
+        data[args.physics] = {k: res[k] for k in ("physics_version", "threshold_n", "max_force_n", "beds",
+                                                  "per_bed_max_n", "per_bed_mean_n", "per_bed_std_n", "quantity",
+                                                  "n_beads", "seed")}
         CALIBRATION_FILE.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
         print(f"stored in {CALIBRATION_FILE}")
     if args.json:

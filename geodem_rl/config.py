@@ -1,7 +1,7 @@
 """The retrieval task's configuration: :class:`TaskConfig`, the ``paper`` and ``fast`` physics
 presets, and the object-list grammar shared by every CLI.
 
-Units are SI (m, N, s, rad); the action interface alone speaks cm and degrees (PAPER.md).
+Units are SI (m, N, s, rad); the action interface alone speaks cm and degrees (as in the paper).
 """
 
 from __future__ import annotations
@@ -10,14 +10,16 @@ import math
 from dataclasses import dataclass, field, replace
 
 import geodem
-from geodem.config import BedConfig, GripperConfig, MaterialConfig, ObjectConfig, PairConfig, PairsConfig, SceneConfig, SimConfig
+from geodem.config import (BedConfig, GripperConfig, MaterialConfig, ObjectConfig, PairConfig, PairsConfig,
+                           SceneConfig, SimConfig)
 from geodem.errors import ConfigError
 from geodem.layout import POSES, EpisodeLayout
 from geodem.shapes import ALL_OBJECTS, TRAIN_OBJECTS, UNSEEN_OBJECTS
 
 from .calibrate import calibrated_threshold
 
-__all__ = ["add_scene_arguments", "TaskConfig", "PHYSICS_PRESETS", "MODES", "parse_objects", "scene_config", "PRESET_NOTES"]
+__all__ = ["add_scene_arguments", "TaskConfig", "PHYSICS_PRESETS", "MODES", "parse_objects", "scene_config",
+           "PRESET_NOTES"]
 
 MODES = ("tabletop", "granular")
 PHYSICS_PRESETS = ("paper", "fast")
@@ -30,10 +32,11 @@ PHYSICS_PRESETS = ("paper", "fast")
 TABLETOP_THRESHOLD_N = 0.1
 
 PRESET_NOTES = {
-    "paper": "PHYSICS.md defaults: beads E = 5e6 Pa, dt = 1e-4 s, travel 0.10 m/s, 1.5 rad/s; "
+    "paper": "reference defaults: beads E = 5e6 Pa, dt = 1e-4 s, travel 0.10 m/s, 1.5 rad/s; "
              "the gripper descends into the bed at every episode start",
     "fast": "beads softened to E = 2e6 Pa, dt = 2.5e-4 s, travel 0.20 m/s, 3 rad/s, closing 0.10 m/s, "
-            "lift 0.20 m/s, grip force 20 N (as paper), protective stop at 30 N; banked beds hold the gripper already inserted",
+            "lift 0.20 m/s, grip force 20 N (as paper), protective stop at 30 N; "
+            "banked beds hold the gripper already inserted",
 }
 
 
@@ -58,7 +61,7 @@ def parse_objects(spec: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class TaskConfig:
-    """Everything that defines a retrieval task (defaults: PAPER.md / PHYSICS.md).
+    """Everything that defines a retrieval task (defaults: the paper's task, docs/task.md).
 
     mode: ``tabletop`` (no beads, the object rests on the table) or ``granular`` (buried in beads).
     objects: object names, one drawn per episode (uniformly, by the task's generator).
@@ -74,17 +77,17 @@ class TaskConfig:
     beds_per_object: settled beds banked per object (granular); the bank cycles the two sides.
     max_redraws: approach misses allowed in a row before a reset is declared impossible.
     object_rolling_friction: rolling resistance (cdt) of the object's contacts with the table or
-        container floor and walls, applied at the clump spheres' radius (0: PHYSICS.md's default;
+        container floor and walls, applied at the clump spheres' radius (0: the reference default;
         0.1 resists a rolling ball like 0.1 × 5 mm / 30 mm ≈ 0.017 of its own radius). It sets the
         preset scene's ``pairs.object_wall``; a given ``scene`` keeps its own pairs.
     travel_speed_m_s: the gripper's speed in its moves and the approach, m/s (None: the physics
-        preset's, ``fast`` 0.2, ``paper`` 0.1 = PHYSICS.md's); its rotation speed follows at the
+        preset's, ``fast`` 0.2, ``paper`` 0.1, the reference); its rotation speed follows at the
         preset's ratio (15 rad/s per m/s). It sets the preset scene's gripper; a given ``scene`` keeps
         its own.
     closing_speed_m_s: each finger's closing speed in a grasp, m/s (None: the physics preset's,
-        ``fast`` 0.10, ``paper`` 0.05 = PHYSICS.md's). It sets the preset scene's gripper; a given
+        ``fast`` 0.10, ``paper`` 0.05, the reference). It sets the preset scene's gripper; a given
         ``scene`` keeps its own.
-    layout.pose: how the object is set down (``stable``: lowest centre of mass, PHYSICS.md's default;
+    layout.pose: how the object is set down (``stable``: lowest centre of mass, the reference default;
         ``largest-face``: on its largest flat face, so the tomato can stands on its end; tabletop only).
     draw_seed: seed of the task's own draws (objects, layouts, bank beds, noise); None: ``seed``. The
         scene and the bed bank keep ``seed``, so a resumed training run draws a fresh stream on the
@@ -155,7 +158,7 @@ def validate_task(cfg: TaskConfig) -> TaskConfig:
     check(d is None or (isinstance(d, int) and not isinstance(d, bool) and d >= 0), "draw_seed", d,
           "None (the seed's) or an integer >= 0")
     check(cfg.layout.pose in POSES, "layout.pose", cfg.layout.pose, " or ".join(POSES))
-    # the banked beds bury each object in its stable pose, under a bed PHYSICS.md sizes for that pose
+    # the banked beds bury each object in its stable pose, under a bed sized for that pose (docs/task.md)
     check(cfg.mode == "tabletop" or cfg.layout.pose == "stable", "layout.pose", cfg.layout.pose,
           "stable in granular mode (largest-face is a tabletop option)")
     for name in ("location_noise_m", "force_noise_n", "reward_alpha", "reward_beta", "object_rolling_friction"):
@@ -178,7 +181,7 @@ def validate_task(cfg: TaskConfig) -> TaskConfig:
 
 
 # Both presets give the beads' contacts with the fingers and the object a rolling resistance
-# (PHYSICS.md's default is 0). Without it a bead pinched between a finger and the object is a free
+# (the reference default is 0). Without it a bead pinched between a finger and the object is a free
 # ball bearing: it carries the grip's normal force but no shear, so the object slides out of the grip
 # on the lift. Real beads are neither perfect spheres nor rigid; 0.1 (cdt) is the usual DEM value for
 # plastic grains. Measured (centred scripted grasps of the buried cube, fast preset, 4 beds): with 0
@@ -238,7 +241,7 @@ def build_scene(cfg: TaskConfig, progress: bool = True) -> geodem.Scene:
 
 
 def add_scene_arguments(ap) -> None:
-    """The CLIs' options of the scene beyond the physics preset (defaults: PHYSICS.md's)."""
+    """The CLIs' options of the scene beyond the physics preset (defaults: the reference scene)."""
     ap.add_argument("--pose", choices=sorted(POSES), default=None,
                     help="how objects are set down: stable (lowest centre of mass, default) or largest-face "
                          "(the tomato can stands on its end; tabletop only)")
@@ -254,7 +257,7 @@ def add_scene_arguments(ap) -> None:
 def scene_record(pose: str = "stable", object_rolling_friction: float = 0.0,
                  travel_speed_m_s: float | None = None, closing_speed_m_s: float | None = None) -> dict:
     """The scene options as results record them (``pose``, ``object_rolling_friction``,
-    ``travel_speed_m_s``, ``closing_speed_m_s``); the defaults are PHYSICS.md's scene at the preset's
+    ``travel_speed_m_s``, ``closing_speed_m_s``); the defaults are the reference scene at the preset's
     speeds."""
     return {"pose": pose, "object_rolling_friction": float(object_rolling_friction),
             "travel_speed_m_s": None if travel_speed_m_s is None else float(travel_speed_m_s),

@@ -1,8 +1,10 @@
 """Teacher–student: distil the privileged oracle into the touch-only GEOTACT actor (DAgger).
 
     python -m geodem_rl.distill --objects train --num-envs 64 --rounds 4 --steps-per-round 40 --run-dir runs/distill
-    python -m geodem_rl.evaluate --method checkpoint --checkpoint runs/distill/model_3.pt --mode tabletop --objects train
-    python -m geodem_rl.train --preset geotact-tabletop --init-from runs/distill/model_3.pt --run-dir runs/ft   # PPO on top
+    python -m geodem_rl.evaluate --method checkpoint --checkpoint runs/distill/model_3.pt --mode tabletop \
+        --objects train
+    python -m geodem_rl.train --preset geotact-tabletop --init-from runs/distill/model_3.pt \
+        --run-dir runs/ft   # PPO on top
 
 Not a method of the paper: the oracle (:class:`geodem_rl.baselines.Oracle`) plans on the object's
 true pose, the student (the same actor as :mod:`geodem_rl.train`'s, arctan MLP, multi-categorical

@@ -1,6 +1,6 @@
 """The batched retrieval task as an rsl-rl-lib ``VecEnv`` (torch tensors, leading env dimension).
 
-An episode (PAPER.md, PHYSICS.md "Episode geometry"): the object lies 10 cm ahead of the left or the
+An episode (the paper's; docs/task.md): the object lies 10 cm ahead of the left or the
 right finger (±2 cm lateral, random yaw); the gripper starts behind it facing +x, descends to the
 working depth (granular ``paper`` physics; ``fast`` banks beds with the gripper already inserted;
 on the table it starts at working depth, nothing is in the way), shakes (granular only: ±5 mm
@@ -19,7 +19,8 @@ tabletop, no walls) it is the table, the container's footprint widened by ``TABL
 every side.
 
 Observation: :mod:`geodem_rl.sensing` (160 floats for h = 10), read at the last substep of each
-action step; the critic's copy ends with the privileged state where ``privileged_critic`` is set. Reward: α (1/(d_t + 0.1) − 1/(d_{t−1} + 0.1)) + β [success], d the planar distance
+action step; the critic's copy ends with the privileged state where ``privileged_critic`` is set.
+Reward: α (1/(d_t + 0.1) − 1/(d_{t−1} + 0.1)) + β [success], d the planar distance
 between the gripper centre and the object's centre of mass (d_{−1}: at the end of the approach).
 Finished envs (grasp or 100 steps; ``extras["time_outs"]`` marks the latter) reset themselves.
 An env whose physics trips a guard ends its episode as a failure (``sim_errors``); the other envs'

@@ -184,7 +184,7 @@ def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels,
     want = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "seed": seed, **scene}
     from .config import scene_record
 
-    older = scene_record()  # results written before the scene options: PHYSICS.md's scene
+    older = scene_record()  # results written before the scene options: the reference scene
     for key, value in want.items():
         if resume.get(key, older.get(key)) != value:
             raise ValueError(f"resume: {key} = {resume.get(key)!r} in the partial result, but this run has {value!r}")
@@ -207,7 +207,8 @@ def _table_noise(levels) -> float:
     return levels[0] if levels[0] is not None else TaskConfig().force_noise_n
 
 
-def _result(method, mode, physics, trials, seed, levels, per_level, sweep: bool, t0: float, complete: bool = True) -> dict:
+def _result(method, mode, physics, trials, seed, levels, per_level, sweep: bool, t0: float,
+            complete: bool = True) -> dict:
     """The JSON-ready result over the objects evaluated so far (``"complete": false`` while partial)."""
     first = per_level[0]
     out = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "per_object": first,
@@ -226,7 +227,8 @@ def markdown_table(result: dict) -> str:
     names = list(result["per_object"])
     head = "| method | " + " | ".join(n.replace("_", " ") for n in names) + " | avg |"
     rule = "|---|" + "---|" * (len(names) + 1)
-    row = f"| {result.get('policy', result['method'])} | " + " | ".join(f"{result['per_object'][n]:.2f}" for n in names) + \
+    row = f"| {result.get('policy', result['method'])} | " + \
+          " | ".join(f"{result['per_object'][n]:.2f}" for n in names) + \
           f" | {result['average']:.2f} |"
     return "\n".join([head, rule, row])
 
@@ -270,7 +272,8 @@ def main(argv=None) -> int:
     ap.add_argument("--force-noise", type=float, default=None, help="half-width of the uniform force noise, N "
                                                                     "(default 0.2, the training noise)")
     ap.add_argument("--noise-sweep", action="store_true", help="force noise 0, 0.5, 1, 2, 3 N; writes a PNG plot")
-    ap.add_argument("--plot", default=None, help="PNG path of the sweep plot (default next to --json, or noise_sweep.png)")
+    ap.add_argument("--plot", default=None,
+                    help="PNG path of the sweep plot (default next to --json, or noise_sweep.png)")
     ap.add_argument("--physics", choices=["paper", "fast"], default="fast")
     ap.add_argument("--beads", type=int, default=4000, help="beads per env in granular mode")
     add_scene_arguments(ap)

@@ -186,7 +186,8 @@ def mirror_observations(obs: torch.Tensor) -> torch.Tensor:
     (layout: :mod:`geodem_rl.sensing`)."""
     n_priv = len(PRIVILEGED) if obs.shape[1] % ENTRY == len(PRIVILEGED) else 0
     if obs.shape[1] % ENTRY != n_priv:
-        raise ValueError(f"observations have {obs.shape[1]} columns: allowed h·{ENTRY} (+ {len(PRIVILEGED)} privileged)")
+        raise ValueError(f"observations have {obs.shape[1]} columns: allowed h·{ENTRY} "
+                         f"(+ {len(PRIVILEGED)} privileged)")
     src, sign = _ENTRY_MIRROR
     width = obs.shape[1] - n_priv
     entries = obs[:, :width].reshape(obs.shape[0], -1, ENTRY)

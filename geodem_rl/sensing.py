@@ -36,7 +36,7 @@ def filter_contacts(point: torch.Tensor, force: torch.Tensor, net: torch.Tensor,
     grouped contact's point in m and force in N, the net force in N). ``grouped`` keeps (point,
     force) where |force| > threshold, ``net`` keeps (point, net) where |net| > threshold; then the
     kept readings get U[−w, w] noise on every element (location ``location_noise_m``, force
-    ``force_noise_n``). A finger without a pushing contact reads exact zeros (PAPER.md: "zeros when
+    ``force_noise_n``). A finger without a pushing contact reads exact zeros (the paper: "zeros when
     no (filtered) contact"), so noise never fakes a contact; it corrupts what a contact says.
     Returns (p, f), each (E, 2, 3). The generator draws the same numbers whatever is kept, and
     none when both widths are 0 (so the approach's exact readings leave the noise stream alone)."""

@@ -102,7 +102,8 @@ def train_cfg(ppo: dict) -> dict:
     """rsl-rl-lib's runner configuration for PPO settings ``ppo`` (PPO_DEFAULTS with overrides)."""
     alg = {k: v for k, v in ppo.items() if k not in _RUNNER_KEYS + _MODEL_KEYS + _OWN_KEYS}
     if ppo.get("mirror_augmentation"):
-        alg["symmetry_cfg"] = {"use_data_augmentation": True, "data_augmentation_func": "geodem_rl.policy:mirror_augment"}
+        alg["symmetry_cfg"] = {"use_data_augmentation": True,
+                               "data_augmentation_func": "geodem_rl.policy:mirror_augment"}
     return {
         "num_steps_per_env": int(ppo["num_steps_per_env"]),
         "save_interval": int(ppo["save_interval"]),
@@ -168,7 +169,8 @@ class EpisodeLog:
             ep = extras.get("episode")
             if ep is not None and len(ep.get("success", [])):
                 for s, n in zip(ep["success"].tolist(), ep["length"].tolist()):
-                    self._pending.append({"phase": phase, "env_steps": self.env_steps, "success": int(s), "length": int(n)})
+                    self._pending.append({"phase": phase, "env_steps": self.env_steps, "success": int(s),
+                                          "length": int(n)})
             return obs, rew, done, extras
 
         env.step = tracked
@@ -316,7 +318,8 @@ def train(args) -> Path:
         log.trim(int(infos.get("env_steps", 0)))
         print(f"resuming from {ckpt} (next iteration {resume_it}, {log.env_steps} env steps kept)")
     elif ckpt is not None:
-        raise ValueError(f"--run-dir {run_dir} already holds checkpoints ({ckpt.name}): pass --resume or another --run-dir")
+        raise ValueError(f"--run-dir {run_dir} already holds checkpoints ({ckpt.name}): "
+                         f"pass --resume or another --run-dir")
     else:
         log.trim(0)
     (run_dir / "run.json").write_text(json.dumps(vars(args), indent=2, default=str) + "\n")
@@ -355,7 +358,8 @@ def _ppo_overrides(items) -> dict:
         if kind is bool:
             word = value.strip().lower()
             if word not in _TRUE + _FALSE:
-                raise ValueError(f"--ppo {item!r}: {key} is a switch: allowed {', '.join(_TRUE)} or {', '.join(_FALSE)}")
+                raise ValueError(f"--ppo {item!r}: {key} is a switch: "
+                                 f"allowed {', '.join(_TRUE)} or {', '.join(_FALSE)}")
             out[key] = word in _TRUE
         else:
             out[key] = kind(value)
@@ -386,7 +390,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--tabletop-iterations", type=int, default=None,
                     help=f"pre-training iterations of geotact (default {_d('tabletop_iterations')})")
     ap.add_argument("--init-from", default=None, help="geotact: fine-tune this checkpoint in granular media")
-    ap.add_argument("--seed", type=int, default=None, help="seed of the scene, the bed bank, the task and torch (default 0)")
+    ap.add_argument("--seed", type=int, default=None,
+                    help="seed of the scene, the bed bank, the task and torch (default 0)")
     ap.add_argument("--physics", choices=["paper", "fast"], default=None, help="physics preset (default fast)")
     ap.add_argument("--beads", type=int, default=None, help=f"beads per env in granular media (default {_d('beads')})")
     add_scene_arguments(ap)

@@ -127,13 +127,16 @@ class Painter:
             raise ConfigError(f"env = {env!r} is out of range: allowed an integer in [0, {scene.num_envs - 1}]")
         if color_by not in ("depth", "speed"):
             raise ConfigError(f"color_by = {color_by!r} is out of range: allowed 'depth' or 'speed'")
-        if max_beads is not None and (isinstance(max_beads, bool) or not isinstance(max_beads, (int, np.integer)) or max_beads < 1):
+        if max_beads is not None and (isinstance(max_beads, bool) or not isinstance(max_beads, (int, np.integer))
+                                      or max_beads < 1):
             raise ConfigError(f"max_beads = {max_beads!r} is out of range: allowed None or an integer >= 1")
         if not (np.isfinite(force_scale_m_per_n) and force_scale_m_per_n > 0):
-            raise ConfigError(f"force_scale_m_per_n = {force_scale_m_per_n!r} is out of range: allowed a finite number > 0")
+            raise ConfigError(f"force_scale_m_per_n = {force_scale_m_per_n!r} is out of range: "
+                              f"allowed a finite number > 0")
         cam = np.asarray(camera_direction, dtype=np.float64)
         if cam.shape != (3,) or not np.isfinite(cam).all() or np.linalg.norm(cam) < 1e-9:
-            raise ConfigError(f"camera_direction = {camera_direction!r} is out of range: allowed 3 finite numbers, not all zero")
+            raise ConfigError(f"camera_direction = {camera_direction!r} is out of range: "
+                              f"allowed 3 finite numbers, not all zero")
         bead_colors([], 0.0, 1.0, cmap)  # checks the name
         cfg = scene.config
         self.env, self.color_by, self.cmap, self.section, self.camera_direction = int(env), color_by, cmap, section, cam
@@ -218,7 +221,8 @@ class Painter:
         up = np.cross(right, -u)
         corners = np.array([[a, b, c] for a in (lo[0], hi[0]) for b in (lo[1], hi[1]) for c in (lo[2], hi[2])]) - target
         tan_v = np.tan(np.radians(0.5 * _FOV_DEG))
-        need = corners @ u + margin * np.maximum(np.abs(corners @ right) / (tan_v * aspect), np.abs(corners @ up) / tan_v)
+        need = corners @ u + margin * np.maximum(np.abs(corners @ right) / (tan_v * aspect),
+                                                 np.abs(corners @ up) / tan_v)
         return target, target + float(need.max()) * u
 
     def draw_static(self, vis) -> None:

@@ -106,7 +106,8 @@ def screenshot(html_path, png_path, size: tuple[int, int] = (800, 600), wait_ms:
                 "--disable-component-update", "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
                 f"--virtual-time-budget={int(wait_ms)}", f"--window-size={size[0]},{size[1]}",
                 f"--screenshot={png_path}", url]
-        out = subprocess.run(args, capture_output=True, text=True, timeout=timeout_s, env={**os.environ, "HOME": profile})
+        out = subprocess.run(args, capture_output=True, text=True, timeout=timeout_s,
+                             env={**os.environ, "HOME": profile})
     if not png_path.exists():
         raise RuntimeError(f"chromium wrote no screenshot (exit {out.returncode}): {out.stderr[-2000:]}")
     return png_path

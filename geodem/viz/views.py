@@ -94,7 +94,8 @@ class Recorder:
         unknown = set(options) - set(DEFAULTS)
         if unknown:
             raise ConfigError(f"unknown Recorder options {sorted(unknown)}: allowed {sorted(DEFAULTS)}")
-        if max_frames is not None and (isinstance(max_frames, bool) or not isinstance(max_frames, (int, np.integer)) or max_frames < 1):
+        if max_frames is not None and (isinstance(max_frames, bool) or not isinstance(max_frames, (int, np.integer))
+                                       or max_frames < 1):
             raise ConfigError(f"max_frames = {max_frames!r} is out of range: allowed None or an integer >= 1")
         if not (isinstance(fps, (int, float)) and np.isfinite(fps) and fps > 0):
             raise ConfigError(f"fps = {fps!r} is out of range: allowed a finite number > 0")

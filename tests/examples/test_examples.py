@@ -26,7 +26,8 @@ def test_tabletop_grasp_lifts_the_cube():
 
 @pytest.mark.slow
 def test_buried_push_cli_json():
-    out = subprocess.run([sys.executable, str(EXAMPLES / "buried_push.py"), "--object", "cube", "--json", "--steps", "10"],
+    out = subprocess.run([sys.executable, str(EXAMPLES / "buried_push.py"), "--object", "cube", "--json",
+                          "--steps", "10"],
                          capture_output=True, text=True, check=True, timeout=1200)
     res = json.loads(out.stdout.strip().splitlines()[-1])
     assert res["object"] == "cube" and res["max_force_n"] > 1.0 and res["object_displacement_m"] > 0.005

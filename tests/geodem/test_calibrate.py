@@ -10,7 +10,7 @@ import geodem
 from geodem.calibrate import CALIBRATION_TRAJECTORY, calibrate, calibration_scene_config, drag
 from geodem.config import ObjectConfig
 
-# A shallower bed than PHYSICS.md's (2200 beads in the same 0.32 m box, ~6.5 cm deep) keeps the test
+# A shallower bed than the default (2200 beads in the same 0.32 m box, ~6.5 cm deep) keeps the test
 # fast; the fingers still work 15 mm above the floor, fully submerged, and the drag keeps them as
 # far from the walls as on the default bed (a bead squeezed between a finger and a wall would read
 # as a pushing contact).

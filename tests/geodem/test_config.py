@@ -188,7 +188,8 @@ def test_spread_beads_run_fine(guarded):
 
 def test_neighbor_list_overflow(guarded):
     guarded.reset()  # the 3 × 3 × 3 lattice: up to 6 neighbours within the cut-off, capacity 2
-    with pytest.raises(SimulationError, match=r"sim\.max_neighbors = 2 \(up to [3-6]\); raise sim\.max_neighbors to at least [3-6]"):
+    with pytest.raises(SimulationError,
+                       match=r"sim\.max_neighbors = 2 \(up to [3-6]\); raise sim\.max_neighbors to at least [3-6]"):
         guarded.step(1)
 
 
@@ -197,7 +198,8 @@ def test_deep_overlap_between_beads(guarded):
     x[1] = x[0] + [2 * 0.007 - 0.7 * 0.007, 0.0, 0.0]  # overlap 0.7 r > 0.5 r
     guarded.set_beads([0], _spread())
     guarded.set_beads([1], x)
-    with pytest.raises(SimulationError, match=r"bead 0 of env 1 overlaps .*sim\.max_overlap_fraction.*largest overlap 0\.0049"):
+    with pytest.raises(SimulationError,
+                       match=r"bead 0 of env 1 overlaps .*sim\.max_overlap_fraction.*largest overlap 0\.0049"):
         guarded.step(10)
 
 
@@ -214,7 +216,8 @@ def test_speed_guard(guarded):
     v[3] = [0.0, 25.0, 0.0]  # above sim.max_speed_m_s = 20
     guarded.set_beads([0], _spread())
     guarded.set_beads([1], _spread(), v)
-    with pytest.raises(SimulationError, match=r"bead 3 of env 1 went faster than sim\.max_speed_m_s = 20 m/s \(largest speed 25 m/s\)"):
+    with pytest.raises(SimulationError,
+                       match=r"bead 3 of env 1 went faster than sim\.max_speed_m_s = 20 m/s \(largest speed 25 m/s\)"):
         guarded.step(5)
 
 

@@ -1,4 +1,4 @@
-"""Contact law and integrator against analytic results (PHYSICS.md, "Validation targets").
+"""Contact law and integrator against analytic results (docs/physics.md).
 
 Each scene is a handful of free beads placed by hand (``set_beads``); gravity, walls and material are
 compiled into a scene, so there is one module-scoped scene per physical setting.
@@ -331,7 +331,8 @@ def test_locked_sphere_slides_above_friction_angle(locked_slide):
     a_theory = G * (math.sin(a) - MU_WALL * math.cos(a))
     late = t >= 0.02 - 1e-9
     a_meas = _slope(t[late], v[late, 0, 0])
-    assert abs(a_meas / a_theory - 1) < 0.03, f"sliding acceleration {a_meas:.4f} vs g(sin α − μ cos α) = {a_theory:.4f}"
+    assert abs(a_meas / a_theory - 1) < 0.03, \
+        f"sliding acceleration {a_meas:.4f} vs g(sin α − μ cos α) = {a_theory:.4f}"
     np.testing.assert_array_equal(w, 0.0)
 
 

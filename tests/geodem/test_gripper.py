@@ -186,7 +186,8 @@ def test_a_fresh_env_starts_at_the_scene_layout():
 def test_clump_local_is_the_objects_body_frame_clump(table):
     c = table.clump_local("cube")
     assert c.shape == (table.clump_spheres(0)[0].shape[0], 3)
-    half, rc = 0.025, table.config.objects.sphere_radius_m  # the 5 cm cube: its spheres' centres lie inside it, near its faces
+    # the 5 cm cube: its spheres' centres lie inside it, near its faces
+    half, rc = 0.025, table.config.objects.sphere_radius_m
     assert half - 2 * rc < np.abs(c).max() < half
     c[:] = 0.0  # a copy: the scene's own is untouched
     assert np.abs(table.clump_local("cube")).max() > 0.01

@@ -111,7 +111,8 @@ def test_restored_bed_matches_full_lists(tmp_path, monkeypatch):
     for e, b in enumerate((1, 0)):
         bed = half._bank.bed(b)
         full._engine.set_env(e, bed["x"], bed["v"], bed["w"], history=bed)
-    x, v, w = (a.astype(np.float64) for a in (half.bead_positions(), half.bead_velocities(), half.bead_angular_velocities()))
+    x, v, w = (a.astype(np.float64) for a in (half.bead_positions(), half.bead_velocities(),
+                                              half.bead_angular_velocities()))
     for sc in (half, full):
         sc.step(1)
     (fh, th), (ff, tf) = (_forces(sc, x, v, w) for sc in (half, full))

@@ -119,7 +119,8 @@ def test_bead_and_clump_sphere_lists_equal_brute_force():
         inside = {(int(i), int(s)) for i, s in zip(*np.nonzero(d < cut))}
         ambiguous = {(int(i), int(s)) for i, s in zip(*np.nonzero(np.abs(d - cut) < F32_MARGIN))}
         from_beads = {(i, int(bead["bc_nbr"][0, i, k])) for i in range(COUNT) for k in range(bead["bc_count"][0, i])}
-        from_clump = {(int(clump["cl_nbr"][0, s, k]), s) for s in range(len(cl_ref)) for k in range(clump["cl_nbr_count"][0, s])}
+        from_clump = {(int(clump["cl_nbr"][0, s, k]), s) for s in range(len(cl_ref))
+                      for k in range(clump["cl_nbr_count"][0, s])}
         assert not (inside ^ from_beads) - ambiguous
         assert from_beads == from_clump
         assert all(j < COUNT for i, j in scene.neighbor_pairs(0))
@@ -154,7 +155,8 @@ def test_inactive_clump_spheres_touch_nothing():
         bead_gap = np.linalg.norm(p[:, None, :] - x[None, :, :], axis=-1).min(axis=1) - (R + rc)
         plane_gap = np.minimum.reduce([p[:, 2], p[:, 0], 0.2 - p[:, 0], p[:, 1], 0.2 - p[:, 1]]) - rc
         origins, _ = scene.finger_frames()
-        finger_gap = np.min([np.hypot(p[:, 0] - o[0], p[:, 1] - o[1]) for o in origins[0]], axis=0) - (rc + g.finger_radius_m)
+        finger_gap = (np.min([np.hypot(p[:, 0] - o[0], p[:, 1] - o[1]) for o in origins[0]], axis=0)
+                      - (rc + g.finger_radius_m))
         for name, gap in (("bead", bead_gap), ("plane", plane_gap), ("finger", finger_gap)):
             assert (gap[~active] > -1e-6).all(), name
             seen[name] += int((gap[active] < 0).sum())

@@ -69,7 +69,8 @@ def test_free_body_conserves_angular_momentum_and_tumbles_like_euler(free_space)
 @pytest.fixture(scope="module")
 def table():
     """A table (floor and walls, no beads) with a cube."""
-    cfg = SceneConfig(bed=BedConfig(count=0, container_x_m=0.4, container_y_m=0.4), objects=ObjectConfig(shapes=("cube",)))
+    cfg = SceneConfig(bed=BedConfig(count=0, container_x_m=0.4, container_y_m=0.4),
+                      objects=ObjectConfig(shapes=("cube",)))
     return geodem.Scene(cfg)
 
 

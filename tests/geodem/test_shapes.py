@@ -9,7 +9,7 @@ import trimesh
 from geodem import shapes
 from geodem.errors import ConfigError
 
-# PHYSICS.md masses, kg
+# the paper's masses, kg
 MASS = {
     "cube": 0.10,
     "long_cuboid": 0.20,
@@ -92,7 +92,8 @@ def test_box_inertia_analytic(name):
     s = shapes.get(name)
     a, b, c = s.extents_m
     m = s.mass_kg
-    np.testing.assert_allclose(s.inertia_kg_m2, m / 12 * np.array([b * b + c * c, a * a + c * c, a * a + b * b]), rtol=1e-9)
+    np.testing.assert_allclose(s.inertia_kg_m2, m / 12 * np.array([b * b + c * c, a * a + c * c, a * a + b * b]),
+                               rtol=1e-9)
     if name == "cube":
         np.testing.assert_allclose(s.inertia_kg_m2, m * 0.05**2 / 6, rtol=1e-9)
         np.testing.assert_allclose(s.mesh.vertices.max(axis=0), 0.025, rtol=1e-12)  # identity frame
@@ -141,7 +142,9 @@ def test_from_mesh_round_trip_stl(tmp_path):
         assert s.mass_kg == pytest.approx(0.2)
         assert s.volume_m3 == pytest.approx(0.05 * 0.03 * 0.02, rel=1e-6)
         assert np.abs(s.mesh.center_mass).max() < 1e-9
-        np.testing.assert_allclose(s.inertia_kg_m2, 0.2 / 12 * np.array([0.03**2 + 0.02**2, 0.05**2 + 0.02**2, 0.05**2 + 0.03**2]), rtol=1e-5)
+        np.testing.assert_allclose(s.inertia_kg_m2,
+                                   0.2 / 12 * np.array([0.03**2 + 0.02**2, 0.05**2 + 0.02**2, 0.05**2 + 0.03**2]),
+                                   rtol=1e-5)
         np.testing.assert_allclose(s.extents_m, [0.05, 0.03, 0.02], rtol=1e-6)
     np.testing.assert_allclose(from_file.inertia_kg_m2, from_obj.inertia_kg_m2, rtol=1e-6)
     dense = shapes.from_mesh(box, density=1000.0, name="w")
@@ -312,7 +315,8 @@ def test_quaternion_helpers():
         q2 = shapes.matrix_to_quat(m)
         np.testing.assert_allclose(q2, q if q[0] >= 0 else -q, atol=1e-12)
         p = rng.normal(size=4)
-        np.testing.assert_allclose(shapes.quat_to_matrix(shapes.quat_multiply(p, q)), shapes.quat_to_matrix(p) @ m, atol=1e-12)
+        np.testing.assert_allclose(shapes.quat_to_matrix(shapes.quat_multiply(p, q)), shapes.quat_to_matrix(p) @ m,
+                                   atol=1e-12)
         np.testing.assert_allclose(shapes.quat_multiply(q, shapes.quat_conjugate(q)), [1, 0, 0, 0], atol=1e-12)
     qz = shapes.quat_from_axis_angle([0, 0, 2.0], math.pi / 2)  # (w, x, y, z): 90° about z
     np.testing.assert_allclose(qz, [math.sqrt(0.5), 0, 0, math.sqrt(0.5)], atol=1e-12)

@@ -17,7 +17,8 @@ from geodem.config import GripperConfig, ObjectConfig
 @pytest.fixture(scope="module")
 def scene():
     """A few hundred beads around the inserted gripper with a cube ahead of the left finger."""
-    cfg = geodem.SceneConfig(bed=geodem.BedConfig(count=300, gripper_inserted=True), objects=ObjectConfig(shapes=("cube",)),
+    cfg = geodem.SceneConfig(bed=geodem.BedConfig(count=300, gripper_inserted=True),
+                             objects=ObjectConfig(shapes=("cube",)),
                              gripper=GripperConfig(enabled=True))
     s = geodem.Scene(cfg)
     s.step(200)
@@ -73,7 +74,8 @@ def test_replay_is_self_contained(replay):
 
 def _chromium_or_skip():
     if shutil.which("chromium") is None:
-        pytest.skip("chromium is not installed and could not be (Debian: apt-get install chromium; .ci/run installs it)")
+        pytest.skip("chromium is not installed and could not be "
+                    "(Debian: apt-get install chromium; .ci/run installs it)")
 
 
 def test_chromium_renders_the_replay(replay, tmp_path):
@@ -83,8 +85,10 @@ def test_chromium_renders_the_replay(replay, tmp_path):
     path = replay[0]
     empty = tmp_path / "empty.html"
     empty.write_text(viz.viewer_html(), encoding="utf-8")  # meshcat's viewer with nothing in it
-    shot = np.asarray(Image.open(viz.screenshot(path, tmp_path / "replay.png", size=(640, 480))).convert("RGB"), dtype=int)
-    base = np.asarray(Image.open(viz.screenshot(empty, tmp_path / "empty.png", size=(640, 480))).convert("RGB"), dtype=int)
+    shot = np.asarray(Image.open(viz.screenshot(path, tmp_path / "replay.png", size=(640, 480))).convert("RGB"),
+                      dtype=int)
+    base = np.asarray(Image.open(viz.screenshot(empty, tmp_path / "empty.png", size=(640, 480))).convert("RGB"),
+                      dtype=int)
     assert shot.shape == base.shape == (480, 640, 3)
     differ = (np.abs(shot - base).sum(axis=2) > 60).mean()
     assert differ > 0.05, f"only {differ:.1%} of the pixels differ from an empty viewer"

@@ -97,7 +97,8 @@ def _train(tmp_path, *extra, iterations=2, steps=3):
     from geodem_rl.train import main
 
     argv = ["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--iterations", str(iterations),
-            "--run-dir", str(tmp_path / "run"), "--seed", "0", "--ppo", f"num_steps_per_env={steps}", "save_interval=1", *extra]
+            "--run-dir", str(tmp_path / "run"), "--seed", "0", "--ppo", f"num_steps_per_env={steps}",
+            "save_interval=1", *extra]
     assert main(argv) == 0
     return tmp_path / "run"
 
@@ -201,7 +202,6 @@ def test_trained_checkpoint_drives_evaluate_and_the_gym_view(tmp_path):
 def test_an_exported_policy_acts_and_fine_tunes_like_its_checkpoint(tmp_path):
     """The committed form of a policy: weights without the optimiser state, the same arg-max actions,
     and a fine-tuning start (``--init-from``) whose first weights are the export's."""
-    from geodem_rl.policy import export_policy
     from geodem_rl.policy import main as policy_main
     from geodem_rl.train import main as train_main
 
@@ -272,7 +272,8 @@ def test_pretraining_comes_first_and_fine_tuning_counts_on(tmp_path):
 
     def write(d, rows):
         d.mkdir()
-        (d / "episodes.csv").write_text("phase,env_steps,success,length\n" + "".join(f"{p},{n},{s},3\n" for p, n, s in rows))
+        (d / "episodes.csv").write_text("phase,env_steps,success,length\n"
+                                        + "".join(f"{p},{n},{s},3\n" for p, n, s in rows))
 
     write(tmp_path / "tab", [("tabletop", 10, 0), ("tabletop", 20, 1), ("tabletop", 35, 1), ("tabletop", 50, 0)])
     write(tmp_path / "ft", [("granular", 4, 0), ("granular", 9, 1)])
@@ -321,7 +322,8 @@ def test_mirror_swaps_the_fingers_like_the_reflected_scene():
     assert torch.equal(mirror_observations(mirror_observations(obs)), obs)
     acts = torch.tensor([[0.0, 0.0, 2.0, 1.0], [2.0, 1.0, 0.0, 0.0]])
     assert mirror_actions(acts).tolist() == [[0.0, 2.0, 0.0, 1.0], [2.0, 1.0, 2.0, 0.0]]
-    both, both_acts = mirror_augment(None, TensorDict({"policy": obs, "critic": obs}, batch_size=[5]), acts[:1].repeat(5, 1))
+    both, both_acts = mirror_augment(None, TensorDict({"policy": obs, "critic": obs}, batch_size=[5]),
+                                     acts[:1].repeat(5, 1))
     assert both.batch_size[0] == 10 and torch.equal(both["critic"][5:], mirror_observations(obs))
     assert torch.equal(both_acts[5:], mirror_actions(acts[:1].repeat(5, 1)))
 
@@ -331,7 +333,8 @@ def test_reward_scale_multiplies_what_ppo_learns_from_and_bad_scales_are_refused
 
     class Env:
         def step(self, actions):
-            return "obs", torch.tensor([800.0, -2.5]), torch.tensor([True, False]), {"success": torch.tensor([1.0, 0.0])}
+            return ("obs", torch.tensor([800.0, -2.5]), torch.tensor([True, False]),
+                    {"success": torch.tensor([1.0, 0.0])})
 
     env = Env()
     scale_rewards(env, 0.01)
@@ -348,7 +351,8 @@ def test_ppo_switches_take_yes_and_no_words_and_refuse_others():
 
     assert _ppo_overrides(["obs_normalization=off", "mirror_augmentation=Yes", "privileged_critic=1"]) == {
         "obs_normalization": False, "mirror_augmentation": True, "privileged_critic": True}
-    with pytest.raises(ValueError, match="obs_normalization is a switch: allowed 1, true, yes, on or 0, false, no, off"):
+    with pytest.raises(ValueError,
+                       match="obs_normalization is a switch: allowed 1, true, yes, on or 0, false, no, off"):
         _ppo_overrides(["obs_normalization=ture"])  # was silently False
 
 

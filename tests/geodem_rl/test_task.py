@@ -64,7 +64,8 @@ def test_history_is_newest_first_and_entries_are_laid_out_as_documented():
     a = torch.tensor([[1.0, 0.0, -1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
     e1 = make_entry(p, f, a)
     assert e1.shape == (2, ENTRY)
-    assert torch.equal(e1[0], torch.tensor([0, 1, 2, -0, -1, -2, 3, 4, 5, -3, -4, -5, 1, 0, -1, 0], dtype=torch.float32))
+    assert torch.equal(e1[0], torch.tensor([0, 1, 2, -0, -1, -2, 3, 4, 5, -3, -4, -5, 1, 0, -1, 0],
+                                           dtype=torch.float32))
     h.push(torch.tensor([0, 1]), e1)
     h.push(torch.tensor([1]), e1[1:] + 100)
     flat = h.flat()
@@ -373,7 +374,7 @@ def test_evaluate_resumes_a_partial_result(tmp_path):
 
 
 def test_scene_options_stand_the_can_on_its_end_and_resist_its_rolling():
-    assert scene_config(TaskConfig()).pairs.object_wall.rolling_friction == 0.0  # PHYSICS.md's default
+    assert scene_config(TaskConfig()).pairs.object_wall.rolling_friction == 0.0  # the reference default
     cfg = TaskConfig(mode="tabletop", objects=("tomato_soup_can",), num_envs=2, seed=0,
                      layout=EpisodeLayout(pose="largest-face"), object_rolling_friction=0.1)
     assert scene_config(cfg).pairs.object_wall.rolling_friction == 0.1
