@@ -85,6 +85,7 @@ def run(out, name: str = "cube", beads: int = 4000, seed: int = 0, forward: int 
         full_bed: bool = False, color_by: str = "depth", png=None, progress: bool = True) -> dict:
     """Record the episode to ``out`` (and a screenshot to ``png``); returns the figures as a dict."""
     from geodem import viz
+    from geodem_rl.terms import lifted_between_fingers
 
     t0 = time.perf_counter()
     options = dict(max_frames=max_frames, max_beads=max_beads, color_by=color_by)
@@ -94,13 +95,13 @@ def run(out, name: str = "cube", beads: int = 4000, seed: int = 0, forward: int 
     x1 = scene.object_state()["x"][0]
     st = scene.gripper_state()
     rise = float(x1[2] - x0[2])
-    between = bool(np.hypot(*(x1[:2] - st["pos"][0, :2])) < 0.5 * float(st["opening"][0]))
+    lifted = bool(lifted_between_fingers(rise, x1[:2], st["pos"][0, :2], float(st["opening"][0])))  # the task's rule
     out = Path(out)
     size = rec.save(out)
     res = {"path": str(out), "bytes": size, "frames": rec.saved_frames, "captured": len(rec),
            "bytes_per_frame": None, "object": name, "n_beads": beads,
            "beads_drawn_last_frame": int(len(rec.frames[-1].q_pos)),
-           "steps": steps, "lifted": bool(rise >= 0.08 and between), "object_rise_m": rise,
+           "steps": steps, "lifted": lifted, "object_rise_m": rise,
            "elapsed_s": round(time.perf_counter() - t0, 1)}
     empty = len(viz.viewer_html().encode("utf-8"))  # the viewer alone
     res["bytes_per_frame"] = int((size - empty) / max(1, res["frames"]))

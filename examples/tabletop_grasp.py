@@ -19,6 +19,7 @@ def run(name: str, seed: int = 0) -> dict:
     import geodem
     from geodem.config import GripperConfig, ObjectConfig
     from geodem.layout import object_rest_pose
+    from geodem_rl.terms import lifted_between_fingers
 
     geodem.init()
     cfg = geodem.SceneConfig(bed=geodem.BedConfig(count=0, container_x_m=0.4, container_y_m=0.4),
@@ -43,8 +44,8 @@ def run(name: str, seed: int = 0) -> dict:
     x1 = scene.object_state()["x"][0]
     gp = scene.gripper_state()["pos"][0]
     rise = float(x1[2] - x0[2])
-    between = bool(np.hypot(x1[0] - gp[0], x1[1] - gp[1]) < 0.5 * opening)
-    return {"object": name, "lifted": bool(rise >= 0.08 and between), "object_rise_m": rise,
+    lifted = bool(lifted_between_fingers(rise, x1[:2], gp[:2], opening))  # the task's rule
+    return {"object": name, "lifted": lifted, "object_rise_m": rise,
             "grip_opening_m": opening, "mass_kg": shape.mass_kg}
 
 

@@ -17,6 +17,7 @@ from geodem.layout import POSES, EpisodeLayout
 from geodem.shapes import ALL_OBJECTS, TRAIN_OBJECTS, UNSEEN_OBJECTS
 
 from .calibrate import calibrated_threshold
+from .terms import REWARD_OFFSET_M, SUCCESS_RISE_M
 
 __all__ = ["add_scene_arguments", "TaskConfig", "PHYSICS_PRESETS", "MODES", "parse_objects", "scene_config",
            "PRESET_NOTES"]
@@ -73,7 +74,10 @@ class TaskConfig:
     force_filter: ``grouped`` (the largest grouped contact must exceed the threshold; the paper's
     simulation) or ``net`` (the net force must; the DISCO-like sensor, with the largest contact's point).
     location_noise_m / force_noise_n: half-widths of the uniform noise per element.
-    reward_alpha / reward_beta: the reward's distance gain and success bonus.
+    reward_alpha / reward_beta: the reward's distance gain and success bonus; reward_offset_m: the
+        distance reward's offset c, m (:func:`geodem_rl.terms.distance_reward`).
+    success_rise_m: the object's least rise in a successful grasp, m
+        (:func:`geodem_rl.terms.lifted_between_fingers`).
     beds_per_object: settled beds banked per object (granular); the bank cycles the two sides.
     max_redraws: approach misses allowed in a row before a reset is declared impossible.
     object_rolling_friction: rolling resistance (cdt) of the object's contacts with the table or
@@ -116,6 +120,8 @@ class TaskConfig:
     force_noise_n: float = 0.2
     reward_alpha: float = 20.0
     reward_beta: float = 800.0
+    reward_offset_m: float = REWARD_OFFSET_M
+    success_rise_m: float = SUCCESS_RISE_M
     step_m: float = 0.01
     step_rad: float = math.radians(15.0)
     beds_per_object: int = 8
@@ -161,9 +167,12 @@ def validate_task(cfg: TaskConfig) -> TaskConfig:
     # the banked beds bury each object in its stable pose, under a bed sized for that pose (docs/task.md)
     check(cfg.mode == "tabletop" or cfg.layout.pose == "stable", "layout.pose", cfg.layout.pose,
           "stable in granular mode (largest-face is a tabletop option)")
-    for name in ("location_noise_m", "force_noise_n", "reward_alpha", "reward_beta", "object_rolling_friction"):
+    for name in ("location_noise_m", "force_noise_n", "reward_alpha", "reward_beta", "object_rolling_friction",
+                 "success_rise_m"):
         v = getattr(cfg, name)
         check(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, name, v, "a finite number >= 0")
+    v = cfg.reward_offset_m
+    check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, "reward_offset_m", v, "a finite number > 0 (m)")
     v = cfg.travel_speed_m_s
     check(v is None or (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= MAX_TRAVEL_SPEED_M_S),
           "travel_speed_m_s", v, f"None (the preset's) or a number in (0, {MAX_TRAVEL_SPEED_M_S:g}] (m/s)")

@@ -20,7 +20,7 @@ every side.
 
 Observation: :mod:`geodem_rl.sensing` (160 floats for h = 10), read at the last substep of each
 action step; the critic's copy ends with the privileged state where ``privileged_critic`` is set.
-Reward: α (1/(d_t + 0.1) − 1/(d_{t−1} + 0.1)) + β [success], d the planar distance
+Reward (:mod:`geodem_rl.terms`): α (1/(d_t + 0.1) − 1/(d_{t−1} + 0.1)) + β [success], d the planar distance
 between the gripper centre and the object's centre of mass (d_{−1}: at the end of the approach).
 Finished envs (grasp or 100 steps; ``extras["time_outs"]`` marks the latter) reset themselves.
 An env whose physics trips a guard ends its episode as a failure (``sim_errors``); the other envs'
@@ -43,6 +43,7 @@ from geodem.layout import make_layout
 from .approach_store import ApproachStore, approach_gripper, approach_key
 from .config import TaskConfig, build_scene, validate_task
 from .sensing import ACTION_NVEC, PRIVILEGED, History, filter_contacts, make_entry
+from .terms import distance_reward, lifted_between_fingers
 
 __all__ = ["RetrievalEnv", "ACTION_NVEC"]
 
@@ -172,7 +173,7 @@ class RetrievalEnv(VecEnv):
         grasp = grasp | failed  # a failed env ends like an unsuccessful grasp
         # Reward
         dist = self._distance()
-        rew = self.cfg.reward_alpha * (1.0 / (dist + 0.1) - 1.0 / (self.prev_dist + 0.1))
+        rew = distance_reward(dist, self.prev_dist, self.cfg.reward_alpha, self.cfg.reward_offset_m)
         rew = rew + self.cfg.reward_beta * success.float()
         rew[~active] = 0.0
         self.prev_dist = torch.where(active, dist, self.prev_dist)
@@ -303,8 +304,8 @@ class RetrievalEnv(VecEnv):
         obj = sc.object_state()["x"][ids].astype(np.float64)
         st = sc.gripper_state()
         rise = obj[:, 2] - z0
-        planar = np.linalg.norm(obj[:, :2] - st["pos"][ids, :2], axis=1)
-        ok = lifted & (rise >= 0.08) & (planar < 0.5 * st["opening"][ids]) & ~np.isin(ids, tripped)
+        ok = lifted & lifted_between_fingers(rise, obj[:, :2], st["pos"][ids, :2], st["opening"][ids],
+                                             self.cfg.success_rise_m) & ~np.isin(ids, tripped)
         return ok, np.asarray(tripped, dtype=np.int64)
 
     def _touching(self, ids: np.ndarray) -> np.ndarray:

@@ -481,3 +481,21 @@ def test_the_table_has_no_walls_and_its_workspace_ends_at_the_tables_edge(table)
     boxed = RetrievalEnv(replace(cfg, scene=replace(base, bed=replace(base.bed, walls=True))), progress=False)
     assert not boxed._inside(np.array([0.1, y_wall, 0.015]), 0.0, opening)
     assert boxed._inside(np.array([0.1, y_wall - m - 1e-4, 0.015]), 0.0, opening)
+
+
+def test_reward_and_success_terms_follow_the_paper():
+    """The distance reward is α (1/(d_t + 0.1) − 1/(d_{t−1} + 0.1)); a grasp succeeds when the object
+    rose ≥ 8 cm and lies between the fingers (planar distance below half the opening)."""
+    from geodem_rl.terms import distance_reward, lifted_between_fingers
+
+    d, prev = torch.tensor([0.05, 0.30]), torch.tensor([0.10, 0.20])
+    r = distance_reward(d, prev, 20.0)
+    assert torch.allclose(r, torch.tensor([20 * (1 / 0.15 - 1 / 0.2), 20 * (1 / 0.4 - 1 / 0.3)]))
+    assert r[0] > 0 > r[1]  # closer earns, farther costs
+    ok = lifted_between_fingers([0.09, 0.079, 0.09], [[0.02, 0.0], [0.0, 0.0], [0.0, 0.03]],
+                                [[0.0, 0.0]] * 3, [0.05, 0.05, 0.05])
+    assert ok.tolist() == [True, False, False]  # risen and within 2.5 cm / not risen enough / outside
+    assert TaskConfig().success_rise_m == 0.08 and TaskConfig().reward_offset_m == 0.1
+    for bad in (0.0, -0.1, float("nan")):
+        with pytest.raises(ConfigError, match="reward_offset_m"):
+            RetrievalEnv(TaskConfig(reward_offset_m=bad))
