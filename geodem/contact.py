@@ -40,14 +40,16 @@ def pair_law(mat_i: MaterialConfig, mat_j: MaterialConfig, r_star: float, m_star
              coefficients: MaterialConfig | None = None) -> PairLaw:
     """PairLaw for two materials; restitution and friction come from ``coefficients`` (default mat_j)."""
     c = coefficients or mat_j
-    e_star = 1.0 / ((1 - mat_i.poisson_ratio**2) / mat_i.youngs_modulus_pa + (1 - mat_j.poisson_ratio**2) / mat_j.youngs_modulus_pa)
+    e_star = 1.0 / ((1 - mat_i.poisson_ratio**2) / mat_i.youngs_modulus_pa
+                    + (1 - mat_j.poisson_ratio**2) / mat_j.youngs_modulus_pa)
     g_star = 1.0 / (
         2 * (2 - mat_i.poisson_ratio) * (1 + mat_i.poisson_ratio) / mat_i.youngs_modulus_pa
         + 2 * (2 - mat_j.poisson_ratio) * (1 + mat_j.poisson_ratio) / mat_j.youngs_modulus_pa
     )
     log_e = math.log(c.restitution)
     beta = log_e / math.sqrt(log_e**2 + math.pi**2)
-    return PairLaw(e_star, g_star, r_star, m_star, -2.0 * math.sqrt(5.0 / 6.0) * beta, c.sliding_friction, c.rolling_friction)
+    return PairLaw(e_star, g_star, r_star, m_star, -2.0 * math.sqrt(5.0 / 6.0) * beta, c.sliding_friction,
+                   c.rolling_friction)
 
 
 @ti.func

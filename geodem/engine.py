@@ -23,7 +23,8 @@ from .config import MaterialConfig, SceneConfig
 from .contact import pair_law
 from .errors import SimulationError
 from .kernels.dynamics import ERR_OVERLAP, ERR_SPEED, advance_bead, advance_clump, pair_forces
-from .kernels.grid import (CELL_REACH, ERR_LIST_OVERFLOW, ERR_SLOT_OVERFLOW, build_grid_env, build_list_bead, build_list_clump,
+from .kernels.grid import (CELL_REACH, ERR_LIST_OVERFLOW, ERR_SLOT_OVERFLOW, build_grid_env, build_list_bead,
+                           build_list_clump,
                            build_mirror)
 from .kernels.gripper import read_tactile, update_gripper
 from .kernels.guards import report_guard
@@ -59,7 +60,8 @@ def _planes(cfg: SceneConfig) -> list[tuple[tuple[float, float, float], float]]:
 
 def _coefficients(pc) -> MaterialConfig:
     """A PairConfig's restitution and friction in the form pair_law takes."""
-    return MaterialConfig(restitution=pc.restitution, sliding_friction=pc.sliding_friction, rolling_friction=pc.rolling_friction)
+    return MaterialConfig(restitution=pc.restitution, sliding_friction=pc.sliding_friction,
+                          rolling_friction=pc.rolling_friction)
 
 
 @ti.data_oriented
@@ -536,8 +538,8 @@ class BeadEngine:
     def check(self) -> None:
         """Raise SimulationError for the most severe guard that tripped (and clear the guards).
 
-        Severity order: barrier > clump-slot overflow > list overflow > overlap > speed. The message names the lowest env
-        and bead that tripped it and the largest offending value, so it is the same on every run.
+        Severity order: barrier > clump-slot overflow > list overflow > overlap > speed. The message names the
+        lowest env and bead that tripped it and the largest offending value, so it is the same on every run.
         """
         code = int(self.err_code[None])
         if code == 0:
@@ -671,7 +673,8 @@ class BeadEngine:
             "shear": shear,
             "wall_shear": self.wall_shear.to_numpy()[:, :n],
             "x_ref": self.x_ref.to_numpy()[:, :n],
-            **({k: getattr(self, k).to_numpy()[:, :n] for k in ("bc_count", "bc_nbr", "bc_shear")} if self.has_object else {}),
+            **({k: getattr(self, k).to_numpy()[:, :n] for k in ("bc_count", "bc_nbr", "bc_shear")}
+               if self.has_object else {}),
         }
 
     # ----------------------------------------------------------------------------------------------
@@ -710,7 +713,8 @@ class BeadEngine:
         if len(local) > self.max_clump:
             raise ValueError(f"object has {len(local)} clump spheres; this scene holds at most {self.max_clump}")
         rmax = float(np.linalg.norm(local.astype(np.float64), axis=1).max()) if len(local) else 0.0
-        self._write_object(e, self.cur, local, len(local), float(mass), _vec(inertia), _vec(x), _vec(q, 4), _vec(v), _vec(w), rmax)
+        self._write_object(e, self.cur, local, len(local), float(mass), _vec(inertia), _vec(x), _vec(q, 4), _vec(v),
+                           _vec(w), rmax)
         self._mark_rebuild(e)
 
     def object_state(self) -> dict[str, np.ndarray]:
@@ -730,8 +734,9 @@ class BeadEngine:
         self.obj_L[par, e] = ti.Vector([0.0, 0.0, 0.0])
 
     @ti.kernel
-    def _write_clump_history(self, e: ti.i32, count: ti.types.ndarray(), nbr: ti.types.ndarray(), shear: ti.types.ndarray(),
-                             plane_shear: ti.types.ndarray(), finger_shear: ti.types.ndarray(), x_ref: ti.types.ndarray()):
+    def _write_clump_history(self, e: ti.i32, count: ti.types.ndarray(), nbr: ti.types.ndarray(),
+                             shear: ti.types.ndarray(), plane_shear: ti.types.ndarray(),
+                             finger_shear: ti.types.ndarray(), x_ref: ti.types.ndarray()):
         for s in range(count.shape[0]):
             self.cl_nbr_count[e, s] = count[s]
             for k in range(self.max_nbr_clump):

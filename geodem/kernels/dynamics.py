@@ -48,7 +48,8 @@ def pair_forces(st: ti.template(), e, i, par):
                 delta = 2.0 * r - dist
                 wj = st.w[par, e, j]
                 v_rel = vi - st.v[par, e, j] + r * (wi + wj).cross(n)
-                f, t_slide, t_roll, s = hertz_mindlin_parts(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, st.dt, st.law_bb)
+                f, t_slide, t_roll, s = hertz_mindlin_parts(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, st.dt,
+                                                            st.law_bb)
                 st.shear[e, i, k] = s
                 st.pair_f[e, i, k] = ti.Vector([f[0], f[1], f[2], delta])
                 st.pair_t[e, i, k] = t_slide - t_roll

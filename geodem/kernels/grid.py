@@ -18,7 +18,8 @@ from .guards import report_guard
 from .planes import plane_gap
 from .rigid import clump_world
 
-__all__ = ["CELL_REACH", "cell_coords", "build_grid_env", "build_list_bead", "build_mirror", "build_list_clump", "ERR_LIST_OVERFLOW",
+__all__ = ["CELL_REACH", "cell_coords", "build_grid_env", "build_list_bead", "build_mirror", "build_list_clump",
+           "ERR_LIST_OVERFLOW",
            "ERR_SLOT_OVERFLOW"]
 
 # Cells are 1 / CELL_REACH of the list cut-off wide and a list scans CELL_REACH cells each way.

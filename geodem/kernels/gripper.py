@@ -12,7 +12,8 @@ import taichi as ti
 from ..contact import clear_history, hertz_mindlin
 from .guards import flag_rebuild
 
-__all__ = ["BEAD_PUSH_SCALE", "finger_axes", "set_axes", "finger_centre", "finger_segment", "finger_near", "finger_contact", "update_gripper", "read_tactile"]
+__all__ = ["BEAD_PUSH_SCALE", "finger_axes", "set_axes", "finger_centre", "finger_segment", "finger_near",
+           "finger_contact", "update_gripper", "read_tactile"]
 
 BEAD_PUSH_SCALE = 1.0e4  # fixed-point units per N of the beads' summed push on a finger (0.1 mN)
 
@@ -64,7 +65,8 @@ def finger_near(st: ti.template(), e, fi: ti.template(), p, radius):
 
 
 @ti.func
-def finger_contact(st: ti.template(), e, fi: ti.template(), p, vp, wp, radius, shear: ti.template(), idx, law: ti.template()):
+def finger_contact(st: ti.template(), e, fi: ti.template(), p, vp, wp, radius, shear: ti.template(), idx,
+                   law: ti.template()):
     """Contact of a sphere (centre p, velocity vp, spin wp, radius) with finger fi.
 
     Updates the history ``shear[e, idx, fi]``. Returns (force on the sphere, torque on it about its

@@ -14,7 +14,8 @@ from .gripper import finger_contact, finger_near
 from .guards import flag_rebuild
 from .planes import plane_gap
 
-__all__ = ["quat_rotate", "quat_rotate_inv", "quat_mul", "update_clump_sphere", "clump_world", "clump_forces", "integrate_object"]
+__all__ = ["quat_rotate", "quat_rotate_inv", "quat_mul", "update_clump_sphere", "clump_world", "clump_forces",
+           "integrate_object"]
 
 
 @ti.func
@@ -161,6 +162,7 @@ def integrate_object(st: ti.template(), e, par):
     # θ the rotation q ⊗ q_ref⁻¹ (whose vector part has length sin(θ/2))
     qr = st.obj_q_ref[e]
     dq = quat_mul(q, ti.Vector([qr[0], -qr[1], -qr[2], -qr[3]]))
-    moved = (st.obj_x[1 - par, e] - st.obj_x_ref[e]).norm() + 2.0 * st.obj_rmax[e] * ti.Vector([dq[1], dq[2], dq[3]]).norm()
+    moved = ((st.obj_x[1 - par, e] - st.obj_x_ref[e]).norm()
+             + 2.0 * st.obj_rmax[e] * ti.Vector([dq[1], dq[2], dq[3]]).norm())
     if moved > st.half_skin_clump:
         flag_rebuild(st, e)
