@@ -642,11 +642,14 @@ class BeadEngine:
                 self._write_bead_clump_history(e, np.ascontiguousarray(history["bc_count"], dtype=np.int32),
                                                np.ascontiguousarray(history["bc_nbr"], dtype=np.int32),
                                                f32(history["bc_shear"]))
-            # the restored lists are valid as they are; with an object they are rebuilt all the same
-            # (set_object asked for it), which decides which clump spheres are active
-            if int(self.need_rebuild[e]) == 1 and not self.has_object:
-                self.need_rebuild[e] = 0
-                self.n_need[None] = int(self.n_need[None]) - 1
+            # the restored lists are valid as they are (their mirror slots derived again, whether or
+            # not a rebuild was pending: the env's old mirror belongs to its old lists); with an object
+            # they are rebuilt all the same (set_object asked for it), which decides which clump
+            # spheres are active
+            if not self.has_object:
+                if int(self.need_rebuild[e]) == 1:
+                    self.need_rebuild[e] = 0
+                    self.n_need[None] = int(self.n_need[None]) - 1
                 if self.half_lists:
                     self._mirror_env(e)
 

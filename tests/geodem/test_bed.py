@@ -395,3 +395,18 @@ def test_stepping_a_subset_of_envs_matches_stepping_all(twin, driver, block_item
     assert list(scene.substeps) == [500, 500, 500]
     with pytest.raises(geodem.ConfigError, match="env_ids"):
         scene.step(1, env_ids=[3])
+
+
+def test_a_bed_restored_after_running_steps_as_one_restored_fresh(banked):
+    """Restoring a banked bed into an env that has already run (its lists built for another bed)
+    gives the same motion as restoring it into a fresh scene: the half lists' mirror slots are derived
+    again from the restored lists (they were left stale when no rebuild was pending)."""
+    scene, _, _ = banked
+    scene.reset(beds=[0, 1, 0])
+    scene.step(150)  # the envs' lists and mirrors now belong to these runs
+    scene.reset(beds=[1, 0, 1])
+    scene.step(100)
+    fresh = geodem.Scene(BANK_CFG, progress=False)
+    fresh.reset(beds=[1, 0, 1])
+    fresh.step(100)
+    np.testing.assert_array_equal(scene.bead_positions(), fresh.bead_positions())
