@@ -162,10 +162,10 @@ class BeadEngine:
         self.wall_shear = ti.field(vec, shape=(E, N, n_planes))  # tangential history with each plane, m
         self.x_ref = ti.field(vec, shape=(E, N))  # position at the last list build, m
         if self.half_lists:
-            # each pair's result in both beads' rows (see kernels/dynamics.py; one spare slot, K):
-            # force on the row's bead and overlap (−1 when apart), N and m; torque on it, N m
-            self.pair_f = ti.field(ti.types.vector(4, ti.f32), shape=(E, N, K + 1))
-            self.pair_t = ti.field(vec, shape=(E, N, K + 1))
+            # each pair's result in both beads' rows (see kernels/dynamics.py), slot for slot with
+            # the lists: force on the row's bead and overlap (−1 when apart), N and m; torque on it, N m
+            self.pair_f = ti.field(ti.types.vector(4, ti.f32), shape=(E, N, K))
+            self.pair_t = ti.field(vec, shape=(E, N, K))
             self.mirror = ti.field(ti.i32, shape=(E, N, K))  # slot of i in partner j's list
             self.pair_f.fill(ti.Vector([0.0, 0.0, 0.0, -1.0]))
         # Cell grid, per env
@@ -642,16 +642,15 @@ class BeadEngine:
                 self._write_bead_clump_history(e, np.ascontiguousarray(history["bc_count"], dtype=np.int32),
                                                np.ascontiguousarray(history["bc_nbr"], dtype=np.int32),
                                                f32(history["bc_shear"]))
-            # the restored lists are valid as they are (their mirror slots derived again, whether or
-            # not a rebuild was pending: the env's old mirror belongs to its old lists); with an object
-            # they are rebuilt all the same (set_object asked for it), which decides which clump
-            # spheres are active
-            if not self.has_object:
-                if int(self.need_rebuild[e]) == 1:
-                    self.need_rebuild[e] = 0
-                    self.n_need[None] = int(self.n_need[None]) - 1
-                if self.half_lists:
-                    self._mirror_env(e)
+            # the restored lists are valid as they are; with an object they are rebuilt all the same
+            # (set_object asked for it), which decides which clump spheres are active
+            if not self.has_object and int(self.need_rebuild[e]) == 1:
+                self.need_rebuild[e] = 0
+                self.n_need[None] = int(self.n_need[None]) - 1
+            # lists that no rebuild will replace need their mirror slots derived again, whether or not
+            # a rebuild was pending before: the env's old mirror belongs to its old lists
+            if self.half_lists and int(self.need_rebuild[e]) == 0:
+                self._mirror_env(e)
 
     def state(self) -> dict[str, np.ndarray]:
         """Current x, v, w as (E, N, 3) float32 arrays."""

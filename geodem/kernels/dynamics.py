@@ -40,6 +40,7 @@ def pair_forces(st: ti.template(), e, i, par):
     for k in range(st.nbr_count[e, i]):
         j = st.nbr[e, i, k]
         if j > i:
+            m = st.mirror[e, i, k]  # j's slot for i (max_nbr: j's overflowing list lacks i)
             d = st.x[par, e, j] - xi
             d2 = d.dot(d)
             if d2 < st.contact2:
@@ -53,13 +54,11 @@ def pair_forces(st: ti.template(), e, i, par):
                 st.shear[e, i, k] = s
                 st.pair_f[e, i, k] = ti.Vector([f[0], f[1], f[2], delta])
                 st.pair_t[e, i, k] = t_slide - t_roll
-                m = st.mirror[e, i, k]
                 if m < st.max_nbr:  # the partner's slot: the force reversed, the rolling part reversed
                     st.pair_f[e, j, m] = ti.Vector([-f[0], -f[1], -f[2], delta])
                     st.pair_t[e, j, m] = t_slide + t_roll
             else:
                 st.pair_f[e, i, k] = ti.Vector([0.0, 0.0, 0.0, -1.0])
-                m = st.mirror[e, i, k]
                 if m < st.max_nbr:
                     st.pair_f[e, j, m] = ti.Vector([0.0, 0.0, 0.0, -1.0])
                 clear_history(st.shear, e, i, k)
