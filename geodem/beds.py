@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import BedConfig, GripperConfig, SceneConfig, config_hash, lattice_shape
+from .config import BedConfig, SceneConfig, config_hash, lattice_shape, with_defaults
 
 __all__ = ["PHYSICS_VERSION", "lattice_positions", "near_points", "bed_seed", "cache_dir", "BedBank"]
 
@@ -84,9 +84,7 @@ def _bank_key(cfg: SceneConfig) -> str:
     physics = (sim.dt_s, sim.gravity_m_s2, sim.skin_fraction, sim.max_neighbors, sim.bead_rotation, sim.contact_lists)
     parts = [cfg.bead, cfg.wall, replace(cfg.bed, initial="lattice"), physics, sim.seed, PHYSICS_VERSION]
     if cfg.objects.shapes or cfg.gripper.enabled:
-        default = GripperConfig()
-        gripper = replace(cfg.gripper, **{f: getattr(default, f) for f in _GRIPPER_MOTION_FIELDS})
-        parts += [cfg.objects, gripper, cfg.pairs, cfg.layout]
+        parts += [cfg.objects, with_defaults(cfg.gripper, _GRIPPER_MOTION_FIELDS), cfg.pairs, cfg.layout]
     return config_hash(*parts)
 
 

@@ -380,6 +380,13 @@ def validate(cfg: SceneConfig) -> None:
         )
 
 
+def with_defaults(cfg, fields):
+    """The dataclass ``cfg`` with ``fields`` set to its class's defaults (a key that leaves them out:
+    configurations that differ only there get the same key)."""
+    default = type(cfg)()
+    return dataclasses.replace(cfg, **{f: getattr(default, f) for f in fields})
+
+
 def config_hash(*parts) -> str:
     """Stable hex digest of dataclasses / plain values (used to key cached beds)."""
 

@@ -18,13 +18,12 @@ from __future__ import annotations
 
 import os
 from collections.abc import MutableMapping
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from geodem.beds import cache_dir
-from geodem.config import GripperConfig, config_hash
+from geodem.config import GripperConfig, config_hash, with_defaults
 
 __all__ = ["APPROACH_VERSION", "ApproachStore", "approach_gripper", "approach_key"]
 
@@ -40,8 +39,7 @@ _GRASP_ONLY_FIELDS = ("closing_speed_m_s", "lift_height_m", "lift_speed_m_s")
 
 def approach_gripper(gripper: GripperConfig) -> GripperConfig:
     """``gripper`` with the fields that only a grasp reads set to their defaults (the approach key's part)."""
-    default = GripperConfig()
-    return replace(gripper, **{f: getattr(default, f) for f in _GRASP_ONLY_FIELDS})
+    return with_defaults(gripper, _GRASP_ONLY_FIELDS)
 
 
 def approach_key(bank_key: str, arch: str, *task_parts) -> str:

@@ -124,14 +124,18 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     ``noise_levels``, ``"noise_sweep": [{"force_noise_n", "average", "per_object"}…]`` (the table
     itself is at the first level). ``on_object(partial)`` is called after each object but the last
     with the result so far (``"complete": false``), so that a long run leaves its figures behind.
-    ``resume``: such a partial result of the same settings; its objects are kept, not re-run (each
-    object's trials are seeded by its place in the list, so the rest come out as in one run).
+    The result also records ``physics_version``, ``threshold_n`` (the task's force threshold, N),
+    ``beads`` (granular) and ``commit`` (:mod:`geodem_rl.provenance`).
+    ``resume``: such a partial result of the same settings, physics version, threshold and bed; its
+    objects are kept, not re-run (each object's trials are seeded by its place in the list, so the
+    rest come out as in one run).
     ``pose`` / ``object_rolling_friction`` / ``travel_speed_m_s`` / ``closing_speed_m_s``: the scene
     options of :class:`geodem_rl.config.TaskConfig` (``layout.pose`` and the fields of those names)."""
     from tqdm.auto import tqdm
 
     from .config import TaskConfig, parse_objects, scene_fields, scene_record
     from .env import RetrievalEnv
+    from .provenance import provenance
 
     names = parse_objects(objects)
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
@@ -142,12 +146,17 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     bar = tqdm(total=len(names) * trials * len(levels), desc=f"{method} {mode}", unit="ep", disable=not progress)
     label = method
     scene = scene_record(pose, object_rolling_friction, travel_speed_m_s, closing_speed_m_s)
+    # results of another bed, physics version or force threshold do not mix: resume compares them too
+    origin = {**({"beads": beads} if mode == "granular" else {}), **provenance(mode, physics)}
+    commit = origin.pop("commit")
+    earlier = {"resumed_from_commit": resume.get("commit")} if resume is not None else {}
 
     def result(complete: bool = True) -> dict:
         return dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
-                            complete), policy=label, **scene)
+                            complete), policy=label, **scene, **origin, commit=commit, **earlier)
 
-    kept = _resumable(resume, method, mode, physics, trials, seed, levels, noise_levels is not None, scene)
+    kept = _resumable(resume, method, mode, physics, trials, seed, levels, noise_levels is not None,
+                      {**scene, **origin})
     for k, name in enumerate(names):
         if all(name in p for p in kept):
             for j, p in enumerate(kept):

@@ -358,12 +358,26 @@ def test_evaluate_resumes_a_partial_result(tmp_path):
     args = ["--method", "a2g", "--mode", "tabletop", "--objects", "cube,ball", "--trials", "1", "--num-envs", "1",
             "--json", str(out)]
     # a run killed after its first object: 0.5 is no rate 1 trial can give, so it shows it was kept
+    import geodem
+    from geodem_rl.config import TABLETOP_THRESHOLD_N
+
     partial = {"method": "a2g", "mode": "tabletop", "physics": "fast", "trials_per_object": 1, "seed": 0,
-               "force_noise_n": 0.2, "per_object": {"cube": 0.5}, "average": 0.5, "complete": False}
+               "force_noise_n": 0.2, "per_object": {"cube": 0.5}, "average": 0.5, "complete": False,
+               "physics_version": geodem.PHYSICS_VERSION, "threshold_n": TABLETOP_THRESHOLD_N, "commit": "abc1234"}
     out.write_text(json.dumps(partial))
     assert main(args + ["--resume"]) == 0
     res = json.loads(out.read_text())
     assert res["per_object"]["cube"] == 0.5 and res["per_object"]["ball"] in (0.0, 1.0) and "complete" not in res
+    # where it came from: the engine's physics version, the threshold, the commit (and the partial's)
+    assert (res["physics_version"], res["threshold_n"]) == (geodem.PHYSICS_VERSION, TABLETOP_THRESHOLD_N)
+    assert res["resumed_from_commit"] == "abc1234" and "commit" in res
+    out.write_text(json.dumps(dict(partial, physics_version=geodem.PHYSICS_VERSION - 1)))
+    assert main(args + ["--resume"]) == 2  # made by another engine version: refused
+    out.write_text(json.dumps(dict(partial, threshold_n=TABLETOP_THRESHOLD_N + 1)))
+    assert main(args + ["--resume"]) == 2  # filtered at another force threshold: refused
+    legacy = {k: v for k, v in partial.items() if k not in ("physics_version", "threshold_n")}
+    out.write_text(json.dumps(legacy))
+    assert main(args + ["--resume"]) == 2  # written before results recorded them: refused
     out.write_text(json.dumps(dict(partial, trials_per_object=3)))
     assert main(args + ["--resume"]) == 2  # other settings: refused, naming the field
     out.write_text(json.dumps(dict(partial, pose="largest-face")))
