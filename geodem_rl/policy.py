@@ -25,7 +25,7 @@ import torch.nn as nn
 from rsl_rl.models import MLPModel
 from rsl_rl.modules.distribution import Distribution
 
-from .sensing import ACTION_NVEC, ENTRY, PRIVILEGED
+from .sensing import ACTION_NVEC, ENTRY, ENTRY_MIRROR, PRIVILEGED, PRIVILEGED_MIRROR
 
 NVEC = ACTION_NVEC  # the policy's action heads: one categorical per action element (geodem_rl.sensing)
 HIDDEN_DIMS = (256, 256, 256, 256)  # + the output layer = 5 linear layers
@@ -167,33 +167,20 @@ def critic_cfg(obs_normalization: bool = True) -> dict:
             "obs_normalization": obs_normalization}
 
 
-# The mirror image about the vertical plane through the gripper's start line (world y → −y):
-# the left finger becomes the right one, and a vector with finger-frame components (a, b, c) on one
-# finger has (a, −b, c) on the other (each frame's x points at the other finger and z along the
-# finger; y = z × x flips under a reflection). Episode start, placement (left/right alternating,
-# ±2 cm, random yaw) and the walls are mirror-symmetric; the object is only if its shape is.
-_ENTRY_MIRROR = (list(range(6, 12)) + list(range(0, 6)) + [12, 13, 14, 15],  # source index of each entry slot
-                 [1.0, -1.0, 1.0] * 4 + [1.0, -1.0, -1.0, 1.0])  # sign: finger-frame y, then dy and dθ
-
-
-# The privileged state (geodem_rl.sensing.PRIVILEGED) in the mirrored world: v → −v, so the extent
-# across the fingers (v_min, v_max) becomes (−v_max, −v_min); u, z, the gap are unchanged.
-_PRIVILEGED_MIRROR = ([0, 1, 2, 3, 4, 6, 5, 7, 8, 9], [1.0, -1.0, 1.0, 1.0, -1.0, -1.0, -1.0, 1.0, 1.0, 1.0])
-
-
 def mirror_observations(obs: torch.Tensor) -> torch.Tensor:
     """Mirrored observations (B, h·16), or a privileged critic's (B, h·16 + len(PRIVILEGED))
-    (layout: :mod:`geodem_rl.sensing`)."""
+    (layout and the mirror of each value: :mod:`geodem_rl.sensing`, ``ENTRY_MIRROR`` and
+    ``PRIVILEGED_MIRROR``)."""
     n_priv = len(PRIVILEGED) if obs.shape[1] % ENTRY == len(PRIVILEGED) else 0
     if obs.shape[1] % ENTRY != n_priv:
         raise ValueError(f"observations have {obs.shape[1]} columns: allowed h·{ENTRY} "
                          f"(+ {len(PRIVILEGED)} privileged)")
-    src, sign = _ENTRY_MIRROR
+    src, sign = zip(*ENTRY_MIRROR)
     width = obs.shape[1] - n_priv
     entries = obs[:, :width].reshape(obs.shape[0], -1, ENTRY)
     out = (entries[..., src] * torch.tensor(sign, dtype=obs.dtype)).reshape(obs.shape[0], width)
     if n_priv:
-        p_src, p_sign = _PRIVILEGED_MIRROR
+        p_src, p_sign = zip(*PRIVILEGED_MIRROR)
         out = torch.cat([out, obs[:, width:][:, p_src] * torch.tensor(p_sign, dtype=obs.dtype)], dim=1)
     return out
 

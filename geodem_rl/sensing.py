@@ -21,12 +21,27 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["ACTION_NVEC", "ENTRY", "PRIVILEGED", "filter_contacts", "make_entry", "History"]
+__all__ = ["ACTION_NVEC", "ENTRY", "ENTRY_MIRROR", "PRIVILEGED", "PRIVILEGED_MIRROR", "filter_contacts",
+           "make_entry", "History"]
 
 # the action: class indices [dx, dy, dθ, G] (geodem_rl.env), each with this many classes
 ACTION_NVEC = (3, 3, 3, 2)
 ENTRY = 16
-PRIVILEGED = ("u", "v", "z", "vel_u", "vel_v", "v_min", "v_max", "u_min", "u_max", "half_gap")
+
+# Each value of an observation entry and of the privileged state in the mirror image about the
+# vertical plane through the gripper's start line (world y → −y; geodem_rl.policy.mirror_observations):
+# (the index it comes from, its sign). The left finger becomes the right one, and a vector with
+# finger-frame components (a, b, c) on one finger has (a, −b, c) on the other (each frame's x points
+# at the other finger and z along the finger; y = z × x flips under a reflection); of the previous
+# action dy and dθ flip. In the privileged state v → −v, so the extent across the fingers
+# (v_min, v_max) becomes (−v_max, −v_min); u, z and the gap are unchanged.
+ENTRY_MIRROR = tuple(zip(list(range(6, 12)) + list(range(0, 6)) + [12, 13, 14, 15],
+                         [1.0, -1.0, 1.0] * 4 + [1.0, -1.0, -1.0, 1.0]))
+_PRIVILEGED = {"u": ("u", 1.0), "v": ("v", -1.0), "z": ("z", 1.0), "vel_u": ("vel_u", 1.0), "vel_v": ("vel_v", -1.0),
+               "v_min": ("v_max", -1.0), "v_max": ("v_min", -1.0), "u_min": ("u_min", 1.0),
+               "u_max": ("u_max", 1.0), "half_gap": ("half_gap", 1.0)}
+PRIVILEGED = tuple(_PRIVILEGED)
+PRIVILEGED_MIRROR = tuple((PRIVILEGED.index(src), sign) for src, sign in _PRIVILEGED.values())
 
 
 def filter_contacts(point: torch.Tensor, force: torch.Tensor, net: torch.Tensor, threshold_n: float,
