@@ -27,3 +27,23 @@ def test_a_calibration_of_another_physics_version_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="physics = 'paper'"):
         calibrated_threshold("paper", stale)
     assert validate_task(TaskConfig(mode="granular", force_threshold_n=3.0)).threshold_n == 3.0  # given: not read
+
+
+def test_the_documented_thresholds_are_the_stored_calibration():
+    """docs/task.md quotes each preset's stored calibration; a re-calibration that is not written up
+    there (or a doc edit that is not a calibration) fails here."""
+    import re
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "task.md").read_text()
+    stored = json.loads(CALIBRATION_FILE.read_text())
+    version = re.search(r"At physics version (\d+):", doc)
+    assert version and int(version.group(1)) == geodem.PHYSICS_VERSION
+    quoted = {m.group(1): m.groups()[1:] for m in re.finditer(
+        r"`(fast|paper)` \*\*(\d+) N\*\* \((?:per-bed maxima )?([\d.]+) ± ([\d.]+) N,\s+largest ([\d.]+) N\)", doc)}
+    assert set(quoted) == {"fast", "paper"}
+    for physics, (threshold, mean, std, largest) in quoted.items():
+        entry = stored[physics]
+        assert int(threshold) == entry["threshold_n"]
+        assert (mean, std, largest) == (f"{entry['per_bed_mean_n']:.2f}", f"{entry['per_bed_std_n']:.2f}",
+                                        f"{entry['max_force_n']:.2f}")
