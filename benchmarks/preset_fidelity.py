@@ -18,9 +18,9 @@ import numpy as np
 def measure(preset: str) -> dict:
     import geodem
     from geodem.calibrate import calibrate, calibration_scene_config, drag
-    from geodem_rl.config import TaskConfig, scene_config
+    from geodem.presets import preset_scene
 
-    base = scene_config(TaskConfig(mode="granular", physics=preset, objects=("cube",)))
+    base = preset_scene(preset)  # the task's granular scene of the preset (4000 beads), no object
     res = calibrate(0, base=base, progress=False)
     sc = geodem.Scene(calibration_scene_config(0, base=base), progress=False)
     x = sc.bead_positions()[0]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import replace
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -100,15 +101,24 @@ class BedBank:
     (odd) finger.
     """
 
-    def __init__(self, cfg: SceneConfig, progress: bool = True):
+    def __init__(self, cfg: SceneConfig, build: Callable[[SceneConfig, bool], dict] | None = None,
+                 progress: bool = True):
+        """Load the bank of ``cfg`` from the cache, or make it with ``build(lattice_cfg, progress)``:
+        the beds (arrays with a leading env axis, as above) of ``lattice_cfg``, the bank's scene with
+        one env per bed started from the lattice (:class:`geodem.Scene` settles them)."""
         self.config = cfg
         self.key = _bank_key(cfg)
         self.path = cache_dir() / f"bed-{self.key}.npz"
         if self.path.exists():
             with np.load(self.path) as data:
                 self.beds = {k: data[k] for k in data.files}
+        elif build is None:
+            raise ValueError(f"no bank {self.path.name} in {self.path.parent}: build it through geodem.Scene "
+                             "(a scene with bed.initial = 'settled' settles its bank on first use)")
         else:
-            self.beds = self._build(progress)
+            bed = replace(cfg.bed, initial="lattice")
+            self.beds = self._store(build(replace(cfg, bed=bed, sim=replace(cfg.sim, num_envs=bed.bank_size)),
+                                          progress))
 
     def __len__(self) -> int:
         return int(self.beds["x"].shape[0])
@@ -117,14 +127,7 @@ class BedBank:
         """Arrays of bed ``index`` (no leading bed axis)."""
         return {k: v[index] for k, v in self.beds.items()}
 
-    def _build(self, progress: bool) -> dict[str, np.ndarray]:
-        from .scene import Scene  # a bank is made by a batched lattice scene
-
-        bed = replace(self.config.bed, initial="lattice")
-        sim = replace(self.config.sim, num_envs=bed.bank_size)
-        scene = Scene(replace(self.config, bed=bed, sim=sim))
-        scene.settle(bed.settle_time_s, progress=progress, desc=f"settling {bed.bank_size} beds")
-        beds = scene._snapshot()
+    def _store(self, beds: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_suffix(f".{os.getpid()}.tmp.npz")
         np.savez_compressed(tmp, **beds)

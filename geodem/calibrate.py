@@ -111,7 +111,7 @@ def main(argv=None) -> None:
     ap.add_argument("--beds", type=int, default=1, help="settled beds dragged (default 1)")
     ap.add_argument("--json", action="store_true", help="print the result as one JSON line (the last line)")
     args = ap.parse_args(argv)
-    from . import init
+    from .runtime import init
 
     init()
     res = calibrate(args.seed, args.quantity, progress=not args.json, beds=args.beds)

@@ -52,7 +52,7 @@ class Scene:
                                   ref_object_mass=ref_mass)
         self.object_names: list[str | None] = [None] * cfg.sim.num_envs  # the object placed in each env
         self._rng = np.random.default_rng(np.random.SeedSequence([cfg.sim.seed, 0x5EED]))
-        self._bank = BedBank(cfg, progress=progress) if cfg.bed.initial == "settled" else None
+        self._bank = BedBank(cfg, _settle_bank, progress=progress) if cfg.bed.initial == "settled" else None
         self.substeps = np.zeros(cfg.sim.num_envs, dtype=np.int64)  # substeps since each env's reset
         self.bed_index = np.full(cfg.sim.num_envs, -1, dtype=np.int64)  # bank bed restored per env
         self.reset()
@@ -552,3 +552,11 @@ def _raise_tripped(tripped: list[SimulationError]) -> None:
         first = tripped[0]
         first.envs = [e for t in tripped for e in t.envs]
         raise first
+
+
+def _settle_bank(cfg: SceneConfig, progress: bool) -> dict[str, np.ndarray]:
+    """The beds of a bank (:class:`geodem.beds.BedBank`): ``cfg`` (one env per bed, from the lattice)
+    settled for ``bed.settle_time_s``, every env's state with a leading env axis."""
+    scene = Scene(cfg)
+    scene.settle(cfg.bed.settle_time_s, progress=progress, desc=f"settling {cfg.bed.bank_size} beds")
+    return scene._snapshot()

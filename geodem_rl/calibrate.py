@@ -43,10 +43,9 @@ def calibrate_preset(physics: str, beds: int, seed: int = 0, progress: bool = Tr
     """Calibrate preset ``physics`` on the task's granular scene (4000 beads, the preset's materials,
     time step and gripper, no object), over ``beds`` beds."""
     from geodem.calibrate import calibrate
+    from geodem.presets import preset_scene
 
-    from .config import TaskConfig, scene_config
-
-    base = scene_config(TaskConfig(mode="granular", physics=physics, objects=("cube",)))
+    base = preset_scene(physics)
     res = calibrate(seed, base=base, beds=beds, progress=progress)
     return dict(res, physics=physics)
 

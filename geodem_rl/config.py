@@ -1,5 +1,5 @@
-"""The retrieval task's configuration: :class:`TaskConfig`, the ``paper`` and ``fast`` physics
-presets, and the object-list grammar shared by every CLI.
+"""The retrieval task's configuration: :class:`TaskConfig` on the ``paper`` and ``fast`` physics
+presets (:mod:`geodem.presets`), and the object-list grammar shared by every CLI.
 
 Units are SI (m, N, s, rad); the action interface alone speaks cm and degrees (as in the paper).
 """
@@ -10,10 +10,10 @@ import math
 from dataclasses import dataclass, field, replace
 
 import geodem
-from geodem.config import (BedConfig, GripperConfig, MaterialConfig, ObjectConfig, PairConfig, PairsConfig,
-                           SceneConfig, SimConfig)
+from geodem.config import ObjectConfig, SceneConfig
 from geodem.errors import ConfigError
 from geodem.layout import POSES, EpisodeLayout
+from geodem.presets import PHYSICS_PRESETS, PRESET_NOTES, preset_scene
 from geodem.shapes import ALL_OBJECTS, TRAIN_OBJECTS, UNSEEN_OBJECTS
 
 from .calibrate import calibrated_threshold
@@ -23,7 +23,6 @@ __all__ = ["add_scene_arguments", "TaskConfig", "PHYSICS_PRESETS", "MODES", "par
            "PRESET_NOTES"]
 
 MODES = ("tabletop", "granular")
-PHYSICS_PRESETS = ("paper", "fast")
 
 # The threshold of the force filter in granular media per physics preset is calibrated
 # (``python -m geodem_rl.calibrate``: the smallest integer above the largest grouped contact force
@@ -32,13 +31,6 @@ PHYSICS_PRESETS = ("paper", "fast")
 # sliding a 0.1 kg cube takes only ~0.4 N, so the table's filter only drops noise.
 TABLETOP_THRESHOLD_N = 0.1
 
-PRESET_NOTES = {
-    "paper": "reference defaults: beads E = 5e6 Pa, dt = 1e-4 s, travel 0.10 m/s, 1.5 rad/s; "
-             "the gripper descends into the bed at every episode start",
-    "fast": "beads softened to E = 2e6 Pa, dt = 2.5e-4 s, travel 0.20 m/s, 3 rad/s, closing 0.10 m/s, "
-            "lift 0.20 m/s, grip force 20 N (as paper), protective stop at 30 N; "
-            "banked beds hold the gripper already inserted",
-}
 
 
 def parse_objects(spec: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
@@ -189,53 +181,23 @@ def validate_task(cfg: TaskConfig) -> TaskConfig:
     return replace(cfg, objects=parse_objects(cfg.objects))
 
 
-# Both presets give the beads' contacts with the fingers and the object a rolling resistance
-# (the reference default is 0). Without it a bead pinched between a finger and the object is a free
-# ball bearing: it carries the grip's normal force but no shear, so the object slides out of the grip
-# on the lift. Real beads are neither perfect spheres nor rigid; 0.1 (cdt) is the usual DEM value for
-# plastic grains. Measured (centred scripted grasps of the buried cube, fast preset, 4 beds): with 0
-# none lifted, with 0.1 the two grasps centred within 7 mm lifted it the full 0.15 m.
-BEAD_ROLLING_FRICTION = 0.1
-TASK_PAIRS = PairsConfig(bead_object=PairConfig(0.5, 0.3, BEAD_ROLLING_FRICTION),
-                         bead_finger=PairConfig(0.5, 0.3, BEAD_ROLLING_FRICTION))
-
-
-def _physics(preset: str, mode: str) -> tuple[MaterialConfig, SimConfig, GripperConfig]:
-    if preset == "paper":
-        return MaterialConfig(), SimConfig(dt_s=1e-4), GripperConfig(enabled=True)
-    # fast: beads 2.5x softer (E = 2e6 Pa: Rayleigh check 2.6e-4 s); softer still (5e5 Pa) and a bead
-    # trapped between finger and object overlaps more than half its radius at the grip force. The
-    # grip force is the paper preset's 20 N: closing through the bed meets 6-13 N per finger, and
-    # with 10 N an off-centre A2G grasp spent the budget on the beads (A2G's average over the 7
-    # training objects: 10 N 0.07 (6 trials each), 20 N 0.29, 30 N 0.14 (4 trials each; a harder
-    # grip squeezes round objects out and tilts others). The protective stop is 30 N (paper 40 N):
-    # a softer bead overlaps more at the same force.
-    beads = MaterialConfig(youngs_modulus_pa=2e6)
-    grip = GripperConfig(enabled=True, travel_speed_m_s=0.2, rotation_speed_rad_s=3.0, closing_speed_m_s=0.1,
-                         lift_speed_m_s=0.2, force_limit_n=20.0, stall_force_n=30.0)
-    return beads, SimConfig(dt_s=2.5e-4), grip
-
-
 def scene_config(cfg: TaskConfig) -> SceneConfig:
     """The SceneConfig of a task (its ``scene`` override, or the physics preset's), with the task's
     objects, env count and seed."""
     if cfg.scene is not None:
         base = cfg.scene
     else:
-        beads, sim, grip = _physics(cfg.physics, cfg.mode)
-        if cfg.mode == "granular":
-            bed = BedConfig(count=cfg.beads, initial="settled", gripper_inserted=cfg.physics == "fast")
-        else:
-            bed = BedConfig(count=0, initial="lattice", walls=False)  # the paper's open-air tabletop
+        preset = preset_scene(cfg.physics, granular=cfg.mode == "granular", beads=cfg.beads)
+        grip = preset.gripper
         if cfg.travel_speed_m_s is not None:
             ratio = grip.rotation_speed_rad_s / grip.travel_speed_m_s
             grip = replace(grip, travel_speed_m_s=float(cfg.travel_speed_m_s),
                            rotation_speed_rad_s=ratio * float(cfg.travel_speed_m_s))
         if cfg.closing_speed_m_s is not None:
             grip = replace(grip, closing_speed_m_s=float(cfg.closing_speed_m_s))
-        pairs = replace(TASK_PAIRS, object_wall=replace(TASK_PAIRS.object_wall,
-                                                        rolling_friction=float(cfg.object_rolling_friction)))
-        base = SceneConfig(bead=beads, bed=bed, sim=sim, gripper=grip, pairs=pairs)
+        pairs = replace(preset.pairs, object_wall=replace(preset.pairs.object_wall,
+                                                          rolling_friction=float(cfg.object_rolling_friction)))
+        base = replace(preset, gripper=grip, pairs=pairs)
     bed = base.bed
     if cfg.mode == "granular":
         bed = replace(bed, bank_size=cfg.beds_per_object * len(cfg.objects), initial="settled")
