@@ -33,11 +33,10 @@ def _digest(arrays: dict) -> str:
 
 
 def _state(sc) -> dict:
-    eng = sc._engine
-    out = dict(eng.state())
-    hist = eng.history()
+    out = {"x": sc.bead_positions(), "v": sc.bead_velocities(), "w": sc.bead_angular_velocities()}
+    hist = sc.contact_history()
     out.update({k: hist[k] for k in ("nbr_count", "nbr", "shear", "wall_shear") if k in hist})
-    if sc._shapes:
+    if sc.has_objects:
         out.update({"obj_" + k: v for k, v in sc.object_state().items()})
     if sc.config.gripper.enabled:
         st = sc.gripper_state()

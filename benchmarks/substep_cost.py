@@ -36,14 +36,13 @@ def _timed(scene, substeps: int, advance) -> dict:
     """µs per env-substep and substeps per rebuild while ``advance()`` runs ``substeps`` substeps."""
     import taichi as ti
 
-    eng = scene._engine
-    before = eng.rebuilds.to_numpy()[: scene.num_envs].sum()
+    before = scene.list_rebuilds().sum()
     ti.sync()
     t0 = time.perf_counter()
     advance()
     ti.sync()
     wall = time.perf_counter() - t0
-    rebuilds = max(1, int(eng.rebuilds.to_numpy()[: scene.num_envs].sum() - before))
+    rebuilds = max(1, int(scene.list_rebuilds().sum() - before))
     env_substeps = substeps * scene.num_envs
     return {"us_per_env_substep": wall / env_substeps * 1e6, "substeps_per_rebuild": env_substeps / rebuilds}
 

@@ -335,6 +335,16 @@ class Scene:
         count, nbr = hist["nbr_count"][env], hist["nbr"][env]
         return {(i, int(nbr[i, k])) for i in range(self.num_beads) for k in range(count[i])}
 
+    def contact_history(self) -> dict[str, np.ndarray]:
+        """Every env's bead contact history as of now: the Verlet lists (``nbr_count`` (E, N), ``nbr``
+        (E, N, K)), the tangential springs of bead–bead (``shear``, (E, N, K, 3), m) and bead–wall
+        contacts (``wall_shear``, m), and the positions the lists were built from (``x_ref``, m)."""
+        return self._engine.history()
+
+    def list_rebuilds(self) -> np.ndarray:
+        """Verlet-list rebuilds of each env since the scene was made, (num_envs,) int32."""
+        return self._engine.rebuilds.to_numpy()[: self.num_envs]
+
     def list_positions(self, env: int = 0) -> np.ndarray:
         """Positions at env's last list build, (N, 3) m (what :meth:`neighbor_pairs` was built from)."""
         return self._engine.history()["x_ref"][env]
@@ -346,6 +356,11 @@ class Scene:
             raise ConfigError("this scene has no object: set objects.shapes in its SceneConfig")
         if what == "gripper" and not self.config.gripper.enabled:
             raise ConfigError("this scene has no gripper: set gripper.enabled = True in its SceneConfig")
+
+    @property
+    def has_objects(self) -> bool:
+        """Whether the scene's config places objects (``objects.shapes`` not empty)."""
+        return bool(self._shapes)
 
     def shape(self, name: str):
         """The :class:`geodem.shapes.RigidShape` of one of this scene's objects."""

@@ -4,9 +4,10 @@ scene, over several beds, stored with the physics version it belongs to.
     python -m geodem_rl.calibrate --physics fast --beds 10            # print the figures
     python -m geodem_rl.calibrate --physics fast --beds 10 --write    # and store them for the task
 
-:data:`CALIBRATION_FILE` (``geodem_rl/calibration.json``) holds, per preset, the calibration of one
-:data:`geodem.PHYSICS_VERSION`; :func:`calibrated_threshold` reads the granular threshold from it and
-refuses a calibration of another physics version (re-run this command after a physics change).
+:data:`CALIBRATION_FILE` (``geodem_rl/calibration.json``, kept by :mod:`geodem_rl.thresholds`) holds,
+per preset, the calibration of one :data:`geodem.PHYSICS_VERSION`; :func:`calibrated_threshold` reads
+the granular threshold from it and refuses a calibration of another physics version (re-run this
+command after a physics change).
 """
 
 from __future__ import annotations
@@ -14,29 +15,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
-from geodem.beds import PHYSICS_VERSION
-from geodem.errors import ConfigError
+from .thresholds import CALIBRATION_FILE, calibrated_threshold, store
 
 __all__ = ["CALIBRATION_FILE", "calibrated_threshold", "calibrate_preset", "main"]
-
-CALIBRATION_FILE = Path(__file__).with_name("calibration.json")
-
-
-def _load(path: Path = CALIBRATION_FILE) -> dict:
-    return json.loads(path.read_text()) if path.is_file() else {}
-
-
-def calibrated_threshold(physics: str, path: Path = CALIBRATION_FILE) -> float:
-    """The stored granular force threshold (N) of preset ``physics`` for this physics version."""
-    entry = _load(path).get(physics)
-    if entry is None or entry.get("physics_version") != PHYSICS_VERSION:
-        found = "none" if entry is None else f"physics version {entry.get('physics_version')}"
-        raise ConfigError(f"no force threshold of physics version {PHYSICS_VERSION} for physics = {physics!r} "
-                          f"in {path.name} (found {found}): run python -m geodem_rl.calibrate --physics {physics} "
-                          "--beds 10 --write, or set force_threshold_n")
-    return float(entry["threshold_n"])
 
 
 def calibrate_preset(physics: str, beds: int, seed: int = 0, progress: bool = True) -> dict:
@@ -68,11 +50,7 @@ def main(argv=None) -> int:
     res = calibrate_preset(args.physics, args.beds, args.seed, progress=not args.json)
     print(f"{args.physics}: {summary(res)}")
     if args.write:
-        data = _load()
-        data[args.physics] = {k: res[k] for k in ("physics_version", "threshold_n", "max_force_n", "beds",
-                                                  "per_bed_max_n", "per_bed_mean_n", "per_bed_std_n", "quantity",
-                                                  "n_beads", "seed")}
-        CALIBRATION_FILE.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+        store(args.physics, res)
         print(f"stored in {CALIBRATION_FILE}")
     if args.json:
         print(json.dumps(res))

@@ -16,7 +16,7 @@ from geodem.layout import POSES, EpisodeLayout
 from geodem.presets import PHYSICS_PRESETS, PRESET_NOTES, preset_scene
 from geodem.shapes import ALL_OBJECTS, TRAIN_OBJECTS, UNSEEN_OBJECTS
 
-from .calibrate import calibrated_threshold
+from .thresholds import calibrated_threshold
 from .terms import REWARD_OFFSET_M, SUCCESS_RISE_M
 
 __all__ = ["add_scene_arguments", "TaskConfig", "PHYSICS_PRESETS", "MODES", "parse_objects", "scene_config",

@@ -113,7 +113,7 @@ def test_bead_and_clump_sphere_lists_equal_brute_force():
     seen, builds, prev = 0, 0, None
     for _ in range(10):
         scene.step(300)
-        bead, clump = eng.history(), eng.object_history()
+        bead, clump = scene.contact_history(), eng.object_history()
         x_ref, cl_ref = bead["x_ref"][0], clump["cl_x_ref"][0][: len(scene.clump_spheres(0)[0])]
         d = np.linalg.norm(x_ref[:, None, :].astype(np.float64) - cl_ref[None, :, :], axis=-1)
         inside = {(int(i), int(s)) for i, s in zip(*np.nonzero(d < cut))}
@@ -128,6 +128,7 @@ def test_bead_and_clump_sphere_lists_equal_brute_force():
         builds += prev is None or not np.array_equal(prev, x_ref)
         prev = x_ref
     assert seen > 200 and builds >= 3  # the cube sank into the bed and the lists were rebuilt
+    assert scene.has_objects and scene.list_rebuilds()[0] >= builds - 1  # each new x_ref is a rebuild
 
 
 def test_inactive_clump_spheres_touch_nothing():
