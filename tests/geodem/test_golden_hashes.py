@@ -3,8 +3,10 @@ buried cube, the tabletop; ``benchmarks/state_hashes.py``) are the committed one
 
 A refactor of the engine (model / state / solver, new bead types that leave monodisperse scenes as
 they are) must keep them; a physics change bumps ``PHYSICS_VERSION`` and records new ones. The
-hashes hold for any thread count, but LLVM compiles for the host CPU (vector width, FMA), so they
-are compared on a CPU like the one they were recorded on, and skipped, saying so, on another."""
+hashes hold for any thread count, but LLVM compiles for the host CPU (its family and model choose
+the instruction schedule and where multiply-adds fuse), so each record names the CPU it was made
+on, and the hashes are compared only on such a CPU (skipped, saying so, on another). Seen: two
+"AMD EPYC" hosts with the same flags gave the same bed and table hashes and different gripper ones."""
 
 import json
 import sys
@@ -20,32 +22,37 @@ _FLAGS = {"avx", "avx2", "avx512f", "avx512vl", "fma", "sse4_2"}
 
 
 def cpu_fingerprint() -> dict:
-    """The host CPU's model name and the instruction-set flags that change what LLVM emits."""
-    model, flags = "", set()
+    """The host CPU's model name, family and model number, and the instruction-set flags that change
+    what LLVM emits."""
+    info, flags = {}, set()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             key, _, value = line.partition(":")
-            if key.strip() == "model name" and not model:
-                model = value.strip()
-            elif key.strip() == "flags" and not flags:
+            key = key.strip()
+            if key in ("model name", "cpu family", "model") and key not in info:
+                info[key] = value.strip()
+            elif key == "flags" and not flags:
                 flags = set(value.split()) & _FLAGS
     except OSError:
         pass
-    return {"model": model, "flags": sorted(flags)}
+    return {"model": info.get("model name", ""), "family": info.get("cpu family", ""),
+            "model_number": info.get("model", ""), "flags": sorted(flags)}
 
 
 def test_the_recorded_hashes_belong_to_this_physics_version():
     assert GOLDEN["physics_version"] == geodem.PHYSICS_VERSION, \
         "a physics change: record new golden hashes (python benchmarks/state_hashes.py)"
+    assert GOLDEN["records"] and all(set(r["cpu"]) == set(cpu_fingerprint()) for r in GOLDEN["records"])
 
 
 def test_state_hashes_are_the_golden_ones():
     here = cpu_fingerprint()
-    if here != GOLDEN["cpu"]:
-        pytest.skip(f"golden hashes were recorded on {GOLDEN['cpu']}; this CPU is {here}")
+    record = next((r for r in GOLDEN["records"] if r["cpu"] == here), None)
+    if record is None:
+        pytest.skip(f"golden hashes were recorded on {[r['cpu'] for r in GOLDEN['records']]}; this CPU is {here}")
     sys.path.insert(0, str(ROOT / "benchmarks"))
     try:
         import state_hashes
     finally:
         sys.path.pop(0)
-    assert state_hashes.scenes() == GOLDEN["hashes"]
+    assert state_hashes.scenes() == record["hashes"]
