@@ -15,6 +15,7 @@ from .config import SceneConfig, finger_reach_m, validate, validate_object_step
 from .engine import BeadEngine
 from .errors import ConfigError, SimulationError
 from .runtime import runtime_info
+from .state import State
 
 __all__ = ["Scene"]
 
@@ -212,28 +213,21 @@ class Scene:
         return True
 
     def _snapshot(self) -> dict[str, np.ndarray]:
-        """Every env's full state (beads, contact history, object, gripper) with a leading env axis."""
-        eng = self._engine
-        snap = dict(eng.state())
-        snap.update(eng.history())
-        if self._shapes:
-            snap["object_index"] = np.array([self.config.objects.shapes.index(n) for n in self.object_names])
-            snap.update({"obj_" + k: v for k, v in eng.object_state().items() if k != "L"})
-            snap.update(eng.object_history())
-        if self.config.gripper.enabled:
-            st = eng.gripper_state()
-            snap.update(gr_pos=st["pos"], gr_yaw=st["yaw"], gr_open=st["opening"])
-        return snap
+        """Every env's saved bed (:meth:`geodem.state.State.bed_snapshot`), with a leading env axis."""
+        index = np.array([self.config.objects.shapes.index(n) for n in self.object_names]) if self._shapes else None
+        return self._engine.state.bed_snapshot(index)
 
     def _restore(self, e: int, bed: dict) -> None:
-        if "object_index" in bed:
-            name = self.config.objects.shapes[int(bed["object_index"])]
-            self.set_object([e], name, bed["obj_x"], bed["obj_q"], bed["obj_v"], bed["obj_w"])
-        self._engine.set_env(e, bed["x"], bed["v"], bed["w"], history=bed)
-        if "object_index" in bed:
-            self._engine.set_object_history(e, bed)
-        if "gr_pos" in bed:
-            self.set_gripper([e], bed["gr_pos"], float(bed["gr_yaw"]), float(bed["gr_open"]))
+        """Put one env's saved bed (:meth:`_snapshot`) into env e: its object, beads and histories,
+        gripper."""
+        obj, grip = State.bed_object(bed), State.bed_gripper(bed)
+        if obj is not None:
+            index, x, q, v, w = obj
+            self.set_object([e], self.config.objects.shapes[index], x, q, v, w)
+        self._engine.restore_bed(e, bed)
+        if grip is not None:
+            pos, yaw, opening = grip
+            self.set_gripper([e], pos, yaw, opening)
 
     def env_states(self, env_ids) -> list[dict]:
         """The complete state of each env in ``env_ids``: beads, their lists and every contact
@@ -300,15 +294,15 @@ class Scene:
     # ----------------------------------------------------------------------------------------------
     def bead_positions(self) -> np.ndarray:
         """Bead centres, (num_envs, N, 3) float32, m."""
-        return self._engine.state()["x"]
+        return self._engine.state.state()["x"]
 
     def bead_velocities(self) -> np.ndarray:
         """Bead velocities, (num_envs, N, 3) float32, m/s."""
-        return self._engine.state()["v"]
+        return self._engine.state.state()["v"]
 
     def bead_angular_velocities(self) -> np.ndarray:
         """Bead angular velocities, (num_envs, N, 3) float32, rad/s."""
-        return self._engine.state()["w"]
+        return self._engine.state.state()["w"]
 
     def bead_positions_torch(self):
         """Bead centres as a torch tensor (num_envs, N, 3), m (a copy)."""
@@ -324,7 +318,7 @@ class Scene:
 
     def kinetic_energy(self) -> np.ndarray:
         """Translational + rotational kinetic energy of each env's beads, (num_envs,) float64, J."""
-        st = self._engine.state()
+        st = self._engine.state.state()
         v = st["v"].astype(np.float64)
         w = st["w"].astype(np.float64)
         return 0.5 * self._engine.mass * (v**2).sum(axis=(1, 2)) + 0.5 * self._engine.inertia * (w**2).sum(axis=(1, 2))
@@ -343,7 +337,7 @@ class Scene:
 
     def list_rebuilds(self) -> np.ndarray:
         """Verlet-list rebuilds of each env since the scene was made, (num_envs,) int32."""
-        return self._engine.rebuilds.to_numpy()[: self.num_envs]
+        return self._engine.state.rebuilds.to_numpy()[: self.num_envs]
 
     def list_positions(self, env: int = 0) -> np.ndarray:
         """Positions at env's last list build, (N, 3) m (what :meth:`neighbor_pairs` was built from)."""

@@ -27,13 +27,13 @@ ERR_OVERLAP = 2
 
 
 @ti.func
-def pair_forces(st: ti.template(), e, i, par):
+def pair_forces(md: ti.template(), st: ti.template(), e, i, par):
     """Evaluate the contacts of bead i of env e with its list partners of higher index (``half``
     lists): slot k of such a partner j gets (force on i, overlap) in ``pair_f`` (overlap −1 when
     apart) and the torque on i in ``pair_t``; j's slot for i (``mirror``) gets the force on j (the
     same, negated, so exactly what j would compute), the overlap and the torque on j (the rolling
     part reversed); the pair's tangential history stays in i's slot. Each slot has one writer."""
-    r = st.radius
+    r = md.radius
     xi = st.x[par, e, i]
     vi = st.v[par, e, i]
     wi = st.w[par, e, i]
@@ -43,41 +43,41 @@ def pair_forces(st: ti.template(), e, i, par):
             m = st.mirror[e, i, k]  # j's slot for i (max_nbr: j's overflowing list lacks i)
             d = st.x[par, e, j] - xi
             d2 = d.dot(d)
-            if d2 < st.contact2:
+            if d2 < md.contact2:
                 dist = ti.sqrt(d2)
                 n = d / dist
                 delta = 2.0 * r - dist
                 wj = st.w[par, e, j]
                 v_rel = vi - st.v[par, e, j] + r * (wi + wj).cross(n)
-                f, t_slide, t_roll, s = hertz_mindlin_parts(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, st.dt,
-                                                            st.law_bb)
+                f, t_slide, t_roll, s = hertz_mindlin_parts(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, md.dt,
+                                                            md.law_bb)
                 st.shear[e, i, k] = s
                 st.pair_f[e, i, k] = ti.Vector([f[0], f[1], f[2], delta])
                 st.pair_t[e, i, k] = t_slide - t_roll
-                if m < st.max_nbr:  # the partner's slot: the force reversed, the rolling part reversed
+                if m < md.max_nbr:  # the partner's slot: the force reversed, the rolling part reversed
                     st.pair_f[e, j, m] = ti.Vector([-f[0], -f[1], -f[2], delta])
                     st.pair_t[e, j, m] = t_slide + t_roll
             else:
                 st.pair_f[e, i, k] = ti.Vector([0.0, 0.0, 0.0, -1.0])
-                if m < st.max_nbr:
+                if m < md.max_nbr:
                     st.pair_f[e, j, m] = ti.Vector([0.0, 0.0, 0.0, -1.0])
                 clear_history(st.shear, e, i, k)
 
 
 @ti.func
-def advance_bead(st: ti.template(), e, i, par, record):
+def advance_bead(md: ti.template(), st: ti.template(), gd: ti.template(), e, i, par, record):
     """Sum the contact forces on bead i of env e at buffer ``par`` and integrate it into ``1 - par``.
     With ``record`` (the last substep of a step) its finger contacts are kept for the tactile readout."""
-    r = st.radius
+    r = md.radius
     xi = st.x[par, e, i]
     vi = st.v[par, e, i]
     wi = st.w[par, e, i]
-    force = st.mass * st.gravity
+    force = md.mass * md.gravity
     torque = ti.Vector([0.0, 0.0, 0.0])
     max_delta = 0.0
     for k in range(st.nbr_count[e, i]):
         j = st.nbr[e, i, k]
-        if ti.static(st.half_lists):
+        if ti.static(md.half_lists):
             # the pair's slot in this bead's own row, written by the pair's owner (the lower index)
             pf = st.pair_f[e, i, k]
             if pf[3] >= 0.0:  # in contact (the overlap; −1 when apart)
@@ -87,54 +87,54 @@ def advance_bead(st: ti.template(), e, i, par, record):
         else:
             d = st.x[par, e, j] - xi
             d2 = d.dot(d)
-            if d2 < st.contact2:
+            if d2 < md.contact2:
                 dist = ti.sqrt(d2)
                 n = d / dist
                 delta = 2.0 * r - dist
                 wj = st.w[par, e, j]
                 v_rel = vi - st.v[par, e, j] + r * (wi + wj).cross(n)
-                f, t, s = hertz_mindlin(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, st.dt, st.law_bb)
+                f, t, s = hertz_mindlin(n, delta, v_rel, wi - wj, st.shear[e, i, k], r, md.dt, md.law_bb)
                 st.shear[e, i, k] = s
                 force += f
                 torque += t
                 max_delta = ti.max(max_delta, delta)
             else:
                 clear_history(st.shear, e, i, k)
-    if ti.static(st.has_object):
+    if ti.static(md.has_object):
         for k in range(st.bc_count[e, i]):
             pc, vp, _ = clump_world(st, e, st.bc_nbr[e, i, k], par)
             d = pc - xi
             d2 = d.dot(d)
-            if d2 < st.contact2_bc:
+            if d2 < md.contact2_bc:
                 dist = ti.sqrt(d2)
                 n = d / dist
-                delta = r + st.clump_radius - dist
+                delta = r + md.clump_radius - dist
                 wo = st.obj_w[par, e]
-                v_rel = vi - vp + (st.clump_radius * wo + r * wi).cross(n)
-                f, t, s = hertz_mindlin(n, delta, v_rel, wi - wo, st.bc_shear[e, i, k], r, st.dt, st.law_bo)
+                v_rel = vi - vp + (md.clump_radius * wo + r * wi).cross(n)
+                f, t, s = hertz_mindlin(n, delta, v_rel, wi - wo, st.bc_shear[e, i, k], r, md.dt, md.law_bo)
                 st.bc_shear[e, i, k] = s
                 force += f
                 torque += t
                 max_delta = ti.max(max_delta, delta)
             else:
                 clear_history(st.bc_shear, e, i, k)
-    for p in ti.static(range(len(st.planes))):
-        normal, gap = plane_gap(st, p, xi)
+    for p in ti.static(range(len(md.planes))):
+        normal, gap = plane_gap(md, p, xi)
         if gap < r:
             n = -normal
             delta = r - gap
             v_rel = vi + r * wi.cross(n)
-            f, t, s = hertz_mindlin(n, delta, v_rel, wi, st.wall_shear[e, i, p], r, st.dt, st.law_bw)
+            f, t, s = hertz_mindlin(n, delta, v_rel, wi, st.wall_shear[e, i, p], r, md.dt, md.law_bw)
             st.wall_shear[e, i, p] = s
             force += f
             torque += t
             max_delta = ti.max(max_delta, delta)
         else:
             clear_history(st.wall_shear, e, i, p)
-    if ti.static(st.has_gripper):
+    if ti.static(md.has_gripper):
         for fi in ti.static(range(2)):
-            if record or finger_near(st, e, fi, xi, r):  # a recording substep also clears old readings
-                f, t, point, delta = finger_contact(st, e, fi, xi, vi, wi, r, st.bead_finger_shear, i, st.law_bf)
+            if record or finger_near(md, st, e, fi, xi, r):  # a recording substep also clears old readings
+                f, t, point, delta = finger_contact(md, st, e, fi, xi, vi, wi, r, st.bead_finger_shear, i, md.law_bf)
                 if delta > 0.0:
                     # the largest bead force on this finger, and the beads' total push outwards along
                     # the closing axis (a max and an integer sum are order-independent: bit-identical
@@ -152,31 +152,31 @@ def advance_bead(st: ti.template(), e, i, par, record):
                 force += f
                 torque += t
                 max_delta = ti.max(max_delta, delta)
-    v_new = vi + force * (st.dt / st.mass)
+    v_new = vi + force * (md.dt / md.mass)
     w_new = ti.Vector([0.0, 0.0, 0.0])
-    if ti.static(st.rotation):
-        w_new = wi + torque * (st.dt / st.inertia)
-    x_new = xi + v_new * st.dt
+    if ti.static(md.rotation):
+        w_new = wi + torque * (md.dt / md.inertia)
+    x_new = xi + v_new * md.dt
     st.x[1 - par, e, i] = x_new
     st.v[1 - par, e, i] = v_new
     st.w[1 - par, e, i] = w_new
     speed2 = v_new.dot(v_new)
-    if not (speed2 <= st.max_speed2):  # also catches NaN
-        report_guard(st, ERR_SPEED, e, i, ti.sqrt(speed2))
-    if max_delta > st.max_overlap:
-        report_guard(st, ERR_OVERLAP, e, i, max_delta)
+    if not (speed2 <= md.max_speed2):  # also catches NaN
+        report_guard(md, gd, ERR_SPEED, e, i, ti.sqrt(speed2))
+    if max_delta > md.max_overlap:
+        report_guard(md, gd, ERR_OVERLAP, e, i, max_delta)
     moved = x_new - st.x_ref[e, i]
-    if moved.dot(moved) > st.half_skin2:
+    if moved.dot(moved) > md.half_skin2:
         flag_rebuild(st, e)
 
 
 @ti.func
-def advance_clump(st: ti.template(), e, s, par, record):
+def advance_clump(md: ti.template(), st: ti.template(), gd: ti.template(), e, s, par, record):
     """Forces on clump sphere s of env e's object (the object integrates after all spheres). Only
     spheres marked active at the last list build are evaluated: the others have no contact until
     the next build (see :func:`geodem.kernels.grid.build_list_clump`). The skin rule of the object
     is checked once per object, in :func:`geodem.kernels.rigid.integrate_object`."""
     if s < st.clump_count[e] and st.cl_active[e, s]:
-        _, overlap_frac = clump_forces(st, e, s, par, record)
-        if overlap_frac > st.max_overlap_fraction:
-            report_guard(st, ERR_OVERLAP, e, st.n_beads + s, overlap_frac * st.clump_radius)
+        _, overlap_frac = clump_forces(md, st, e, s, par, record)
+        if overlap_frac > md.max_overlap_fraction:
+            report_guard(md, gd, ERR_OVERLAP, e, md.n_beads + s, overlap_frac * md.clump_radius)

@@ -40,18 +40,18 @@ def finger_centre(st: ti.template(), e, fi: ti.template()):
 
 
 @ti.func
-def finger_segment(st: ti.template(), e, fi: ti.template()):
+def finger_segment(md: ti.template(), st: ti.template(), e, fi: ti.template()):
     """Lower and upper end of finger fi's axis segment (world) and its side sign (+1 left, −1 right)."""
     sign = 1.0 if ti.static(fi == 0) else -1.0
     _, ey = finger_axes(st, e)
     c = st.gr_pos[e] + sign * 0.5 * st.gr_open[e] * ey
-    lower = ti.Vector([c[0], c[1], c[2] + st.finger_radius])
-    upper = ti.Vector([c[0], c[1], c[2] + st.finger_length])
+    lower = ti.Vector([c[0], c[1], c[2] + md.finger_radius])
+    upper = ti.Vector([c[0], c[1], c[2] + md.finger_length])
     return lower, upper, sign
 
 
 @ti.func
-def finger_near(st: ti.template(), e, fi: ti.template(), p, radius):
+def finger_near(md: ti.template(), st: ti.template(), e, fi: ti.template(), p, radius):
     """Whether a sphere at p (radius) may touch finger fi within one substep: its horizontal distance
     from the finger axis is below radius + r_f + ``finger_margin`` (2 × the speed bound × dt, more
     than any sphere and finger can close in one substep). A sphere beyond it has no contact and a
@@ -60,19 +60,19 @@ def finger_near(st: ti.template(), e, fi: ti.template(), p, radius):
     c = finger_centre(st, e, fi)
     dx = p[0] - c[0]
     dy = p[1] - c[1]
-    reach = radius + st.finger_radius + st.finger_margin
+    reach = radius + md.finger_radius + md.finger_margin
     return dx * dx + dy * dy < reach * reach
 
 
 @ti.func
-def finger_contact(st: ti.template(), e, fi: ti.template(), p, vp, wp, radius, shear: ti.template(), idx,
-                   law: ti.template()):
+def finger_contact(md: ti.template(), st: ti.template(), e, fi: ti.template(), p, vp, wp, radius, shear: ti.template(),
+                   idx, law: ti.template()):
     """Contact of a sphere (centre p, velocity vp, spin wp, radius) with finger fi.
 
     Updates the history ``shear[e, idx, fi]``. Returns (force on the sphere, torque on it about its
     centre, contact point on the finger surface, overlap); zeros when apart.
     """
-    lower, upper, sign = finger_segment(st, e, fi)
+    lower, upper, sign = finger_segment(md, st, e, fi)
     t = ti.min(ti.max((p[2] - lower[2]) / (upper[2] - lower[2]), 0.0), 1.0)
     axis_pt = lower + t * (upper - lower)
     d = p - axis_pt
@@ -80,15 +80,15 @@ def finger_contact(st: ti.template(), e, fi: ti.template(), p, vp, wp, radius, s
     force = ti.Vector([0.0, 0.0, 0.0])
     torque = ti.Vector([0.0, 0.0, 0.0])
     point = ti.Vector([0.0, 0.0, 0.0])
-    delta = radius + st.finger_radius - dist
+    delta = radius + md.finger_radius - dist
     if delta > 0.0 and dist > 0.0:
         n = -d / dist  # from the sphere towards the finger axis
-        point = axis_pt - st.finger_radius * n
+        point = axis_pt - md.finger_radius * n
         _, ey = finger_axes(st, e)
         w_g = ti.Vector([0.0, 0.0, st.gr_yaw_rate[e]])
         v_finger = st.gr_vel[e] + w_g.cross(point - st.gr_pos[e]) + sign * 0.5 * st.gr_open_rate[e] * ey
         v_rel = vp + radius * wp.cross(n) - v_finger
-        force, torque, s = hertz_mindlin(n, delta, v_rel, wp - w_g, shear[e, idx, fi], radius, st.dt, law)
+        force, torque, s = hertz_mindlin(n, delta, v_rel, wp - w_g, shear[e, idx, fi], radius, md.dt, law)
         shear[e, idx, fi] = s
     else:
         clear_history(shear, e, idx, fi)
@@ -97,7 +97,7 @@ def finger_contact(st: ti.template(), e, fi: ti.template(), p, vp, wp, radius, s
 
 
 @ti.func
-def update_gripper(st: ti.template(), e):
+def update_gripper(md: ti.template(), st: ti.template(), e):
     """Advance env e's gripper by one substep of its commanded motion (kinematic, velocity-driven).
 
     A translation/rotation runs for ``gr_steps_left`` substeps, or stops early when a finger meets
@@ -118,16 +118,16 @@ def update_gripper(st: ti.template(), e):
         stall = 0.0
         if st.gr_open_rate[e] == 0.0:
             stall = ti.max(st.gr_bead_max[e, 0], st.gr_bead_max[e, 1])
-        if st.gr_open[e] >= st.max_opening - 1e-6:  # open: any object force (a wedged object too)
+        if st.gr_open[e] >= md.max_opening - 1e-6:  # open: any object force (a wedged object too)
             stall = ti.max(stall, ti.max(st.gr_object_force[e, 0].norm(), st.gr_object_force[e, 1].norm()))
-        if stall >= st.stall_force:
+        if stall >= md.stall_force:
             st.gr_steps_left[e] = 1
             st.gr_vel[e] = ti.Vector([0.0, 0.0, 0.0])
             st.gr_yaw_rate[e] = 0.0
             st.gr_stalls[e] += 1
     if st.gr_steps_left[e] > 0:
-        st.gr_pos[e] += st.gr_vel[e] * st.dt
-        st.gr_yaw[e] += st.gr_yaw_rate[e] * st.dt
+        st.gr_pos[e] += st.gr_vel[e] * md.dt
+        st.gr_yaw[e] += st.gr_yaw_rate[e] * md.dt
         set_axes(st, e)
         st.gr_steps_left[e] -= 1
         if st.gr_steps_left[e] == 0:
@@ -138,40 +138,40 @@ def update_gripper(st: ti.template(), e):
         # back mostly downwards) plus the beads' push against the closing
         f0 = st.gr_object_force[e, 0].norm() + st.gr_bead_push[e, 0] / BEAD_PUSH_SCALE
         f1 = st.gr_object_force[e, 1].norm() + st.gr_bead_push[e, 1] / BEAD_PUSH_SCALE
-        closed = st.gr_open[e] <= st.min_opening
+        closed = st.gr_open[e] <= md.min_opening
         # the closing ends at a grip, a load on *both* fingers (one finger alone only pushes, and its
         # impact spike must not end it), or fully closed
-        if (ti.min(f0, f1) >= st.force_limit) or closed:
+        if (ti.min(f0, f1) >= md.force_limit) or closed:
             st.gr_closing[e] = 0
         # force control: the motor closes while the fingers' loads together are below twice the
         # force limit and neither finger carries the stall force, and holds still otherwise; it
         # goes on closing whenever the load relaxes (beads flowing away, during the lift too)
-        if f0 + f1 < 2.0 * st.force_limit and ti.max(f0, f1) < st.stall_force and not closed:
-            st.gr_open[e] = ti.max(st.gr_open[e] + st.gr_open_rate[e] * st.dt, st.min_opening)
+        if f0 + f1 < 2.0 * md.force_limit and ti.max(f0, f1) < md.stall_force and not closed:
+            st.gr_open[e] = ti.max(st.gr_open[e] + st.gr_open_rate[e] * md.dt, md.min_opening)
         # overloaded (an object wedged between the fingers as it turns): the motor is back-driven and
         # gives way, opening at the closing speed while a finger carries more than the stall force
-        if ti.max(f0, f1) > st.stall_force:
-            st.gr_open[e] = ti.min(st.gr_open[e] - st.gr_open_rate[e] * st.dt, st.max_opening)
+        if ti.max(f0, f1) > md.stall_force:
+            st.gr_open[e] = ti.min(st.gr_open[e] - st.gr_open_rate[e] * md.dt, md.max_opening)
     for fi in ti.static(range(2)):
         st.gr_bead_push[e, fi] = 0
         st.gr_bead_max[e, fi] = 0.0
-        if ti.static(st.has_object):
+        if ti.static(md.has_object):
             # which clump spheres are near a finger is decided at a list build (build_list_clump):
             # rebuild before a finger has moved more than half_skin_clump sideways since
             moved = finger_centre(st, e, fi) - st.gr_fc_ref[e, fi]
-            if moved[0] * moved[0] + moved[1] * moved[1] > st.half_skin_clump * st.half_skin_clump:
+            if moved[0] * moved[0] + moved[1] * moved[1] > md.half_skin_clump * md.half_skin_clump:
                 flag_rebuild(st, e)
 
 
 @ti.func
-def read_tactile(st: ti.template(), e, fi: ti.template()):
+def read_tactile(md: ti.template(), st: ti.template(), e, fi: ti.template()):
     """Reduce finger fi's contacts of the last substep into its tactile reading (finger frame).
 
     Contacts are grouped per touching body: each bead is one contact; the clump spheres of the
     object form one contact (summed force, force-weighted centroid). Writes the net force, the
     largest grouped contact's force and point, and the number of grouped contacts.
     """
-    lower, upper, sign = finger_segment(st, e, fi)
+    lower, upper, sign = finger_segment(md, st, e, fi)
     _, ey = finger_axes(st, e)
     ax = -sign * ey  # towards the other finger
     az = ti.Vector([0.0, 0.0, -1.0])  # towards the tip
@@ -181,7 +181,7 @@ def read_tactile(st: ti.template(), e, fi: ti.template()):
     best_p = ti.Vector([0.0, 0.0, 0.0])
     best2 = 0.0
     count = 0
-    for i in range(st.n_beads):
+    for i in range(md.n_beads):
         f = st.bf_force[e, i, fi]
         f2 = f.dot(f)
         if f2 > 0.0:
@@ -191,7 +191,7 @@ def read_tactile(st: ti.template(), e, fi: ti.template()):
                 best2 = f2
                 best_f = f
                 best_p = st.bf_point[e, i, fi]
-    if ti.static(st.has_object):
+    if ti.static(md.has_object):
         fo = ti.Vector([0.0, 0.0, 0.0])
         po = ti.Vector([0.0, 0.0, 0.0])
         wsum = 0.0

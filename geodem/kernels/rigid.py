@@ -64,11 +64,11 @@ def clump_world(st: ti.template(), e, s, par):
 
 
 @ti.func
-def clump_forces(st: ti.template(), e, s, par, record):
+def clump_forces(md: ti.template(), st: ti.template(), e, s, par, record):
     """Forces on clump sphere s from beads, walls and fingers; stores its force and torque about
     the centre of mass, and the force it exerts on each finger (for the tactile readout)."""
-    rc = st.clump_radius
-    r = st.radius
+    rc = md.clump_radius
+    r = md.radius
     p, vp, arm = clump_world(st, e, s, par)
     wo = st.obj_w[par, e]
     force = ti.Vector([0.0, 0.0, 0.0])
@@ -78,38 +78,38 @@ def clump_forces(st: ti.template(), e, s, par, record):
         j = st.cl_nbr[e, s, k]
         d = st.x[par, e, j] - p
         d2 = d.dot(d)
-        if d2 < st.contact2_bc:
+        if d2 < md.contact2_bc:
             dist = ti.sqrt(d2)
             n = d / dist
             delta = r + rc - dist
             wj = st.w[par, e, j]
             # same expression as the bead's side, so that the pair is exactly antisymmetric
             v_rel = vp - st.v[par, e, j] + (rc * wo + r * wj).cross(n)
-            f, t, sh = hertz_mindlin(n, delta, v_rel, wo - wj, st.cl_shear[e, s, k], rc, st.dt, st.law_bo)
+            f, t, sh = hertz_mindlin(n, delta, v_rel, wo - wj, st.cl_shear[e, s, k], rc, md.dt, md.law_bo)
             st.cl_shear[e, s, k] = sh
             force += f
             torque += t
             max_delta = ti.max(max_delta, delta / r)
         else:
             clear_history(st.cl_shear, e, s, k)
-    for pl in ti.static(range(len(st.planes))):
-        normal, gap = plane_gap(st, pl, p)
+    for pl in ti.static(range(len(md.planes))):
+        normal, gap = plane_gap(md, pl, p)
         if gap < rc:
             n = -normal
             delta = rc - gap
             v_rel = vp + rc * wo.cross(n)
-            f, t, sh = hertz_mindlin(n, delta, v_rel, wo, st.cl_plane_shear[e, s, pl], rc, st.dt, st.law_ow)
+            f, t, sh = hertz_mindlin(n, delta, v_rel, wo, st.cl_plane_shear[e, s, pl], rc, md.dt, md.law_ow)
             st.cl_plane_shear[e, s, pl] = sh
             force += f
             torque += t
             max_delta = ti.max(max_delta, delta / rc)
         else:
             clear_history(st.cl_plane_shear, e, s, pl)
-    if ti.static(st.has_gripper):
+    if ti.static(md.has_gripper):
         for fi in ti.static(range(2)):
             # every substep (the closing controller reads it); a far sphere's force stays zero
-            if finger_near(st, e, fi, p, rc):
-                f, t, point, delta = finger_contact(st, e, fi, p, vp, wo, rc, st.cl_finger_shear, s, st.law_of)
+            if finger_near(md, st, e, fi, p, rc):
+                f, t, point, delta = finger_contact(md, st, e, fi, p, vp, wo, rc, st.cl_finger_shear, s, md.law_of)
                 st.cl_finger_force[e, s, fi] = -f
                 if record:
                     st.cl_finger_point[e, s, fi] = point
@@ -122,17 +122,17 @@ def clump_forces(st: ti.template(), e, s, par, record):
 
 
 @ti.func
-def integrate_object(st: ti.template(), e, par):
+def integrate_object(md: ti.template(), st: ti.template(), e, par):
     """Sum the forces of env e's active clump spheres (in sphere order; the others carry none) and
     integrate the object into 1 - par. Also the object's skin rule: lists are rebuilt before any
     clump sphere has moved more than ``half_skin_clump`` from where it was at the last build."""
-    force = st.obj_mass[e] * st.gravity
+    force = st.obj_mass[e] * md.gravity
     torque = ti.Vector([0.0, 0.0, 0.0])
     for s in range(st.clump_count[e]):
         if st.cl_active[e, s]:
             force += st.cl_force[e, s]
             torque += st.cl_torque[e, s]
-    if ti.static(st.has_gripper):
+    if ti.static(md.has_gripper):
         for fi in ti.static(range(2)):
             grip = ti.Vector([0.0, 0.0, 0.0])
             for s in range(st.clump_count[e]):
@@ -143,17 +143,17 @@ def integrate_object(st: ti.template(), e, par):
     v = st.obj_v[par, e]
     L = st.obj_L[par, e]
     if st.obj_free[e]:
-        v += force * (st.dt / st.obj_mass[e])
-        L += torque * st.dt
+        v += force * (md.dt / st.obj_mass[e])
+        L += torque * md.dt
     w = quat_rotate(q, quat_rotate_inv(q, L) / st.obj_inertia[e])
-    angle = w.norm() * st.dt
+    angle = w.norm() * md.dt
     if angle > 0.0:
         axis = w / w.norm()
         half = 0.5 * angle
         dq = ti.Vector([ti.cos(half), axis[0] * ti.sin(half), axis[1] * ti.sin(half), axis[2] * ti.sin(half)])
         q = quat_mul(dq, q)
         q /= q.norm()
-    st.obj_x[1 - par, e] = st.obj_x[par, e] + v * st.dt
+    st.obj_x[1 - par, e] = st.obj_x[par, e] + v * md.dt
     st.obj_v[1 - par, e] = v
     st.obj_q[1 - par, e] = q
     st.obj_L[1 - par, e] = L
@@ -164,5 +164,5 @@ def integrate_object(st: ti.template(), e, par):
     dq = quat_mul(q, ti.Vector([qr[0], -qr[1], -qr[2], -qr[3]]))
     moved = ((st.obj_x[1 - par, e] - st.obj_x_ref[e]).norm()
              + 2.0 * st.obj_rmax[e] * ti.Vector([dq[1], dq[2], dq[3]]).norm())
-    if moved > st.half_skin_clump:
+    if moved > md.half_skin_clump:
         flag_rebuild(st, e)

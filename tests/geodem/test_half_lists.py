@@ -107,7 +107,7 @@ def test_restored_bed_matches_full_lists(tmp_path, monkeypatch):
     cfg = replace(BED, bed=replace(BED.bed, initial="settled", bank_size=2, settle_time_s=0.05))
     half, full = geodem.Scene(cfg), geodem.Scene(_lists(BED, "full"))
     half.reset([0, 1], beds=[1, 0])
-    assert int(half._engine.n_need[None]) == 0
+    assert int(half._engine.state.n_need[None]) == 0
     for e, b in enumerate((1, 0)):
         bed = half._bank.bed(b)
         full._engine.set_env(e, bed["x"], bed["v"], bed["w"], history=bed)

@@ -151,7 +151,7 @@ def test_inactive_clump_spheres_touch_nothing():
         nonlocal checks
         s_n = len(scene.clump_spheres(0)[0])
         p = scene.clump_spheres(0)[0].astype(np.float64)
-        active = eng.cl_active.to_numpy()[0, :s_n].astype(bool)
+        active = eng.state.cl_active.to_numpy()[0, :s_n].astype(bool)
         x = scene.bead_positions()[0].astype(np.float64)
         bead_gap = np.linalg.norm(p[:, None, :] - x[None, :, :], axis=-1).min(axis=1) - (R + rc)
         plane_gap = np.minimum.reduce([p[:, 2], p[:, 0], 0.2 - p[:, 0], p[:, 1], 0.2 - p[:, 1]]) - rc
@@ -164,7 +164,7 @@ def test_inactive_clump_spheres_touch_nothing():
         hist = eng.object_history()
         for key in ("cl_plane_shear", "cl_finger_shear"):
             assert not hist[key][0, :s_n][~active].any(), key
-        assert not eng.cl_finger_force.to_numpy()[0, :s_n][~active].any()
+        assert not eng.state.cl_finger_force.to_numpy()[0, :s_n][~active].any()
         active_sets.add(active.tobytes())
         checks += 1
 
