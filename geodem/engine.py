@@ -73,7 +73,6 @@ class BeadEngine:
         self.model = md = Model(cfg, max_clump=max_clump, ref_object_mass=ref_object_mass)
         self.state = State(md)
         E = md.n_envs
-        self.n_envs = E
         # The solver's fields: the envs building their lists this substep, the guards, the barrier
         self.building = ti.field(ti.i32, shape=E)
         self.guards = Guards()
