@@ -294,15 +294,15 @@ class Scene:
     # ----------------------------------------------------------------------------------------------
     def bead_positions(self) -> np.ndarray:
         """Bead centres, (num_envs, N, 3) float32, m."""
-        return self._engine.state.state()["x"]
+        return self._engine.state.beads()["x"]
 
     def bead_velocities(self) -> np.ndarray:
         """Bead velocities, (num_envs, N, 3) float32, m/s."""
-        return self._engine.state.state()["v"]
+        return self._engine.state.beads()["v"]
 
     def bead_angular_velocities(self) -> np.ndarray:
         """Bead angular velocities, (num_envs, N, 3) float32, rad/s."""
-        return self._engine.state.state()["w"]
+        return self._engine.state.beads()["w"]
 
     def bead_positions_torch(self):
         """Bead centres as a torch tensor (num_envs, N, 3), m (a copy)."""
@@ -318,7 +318,7 @@ class Scene:
 
     def kinetic_energy(self) -> np.ndarray:
         """Translational + rotational kinetic energy of each env's beads, (num_envs,) float64, J."""
-        st = self._engine.state.state()
+        st = self._engine.state.beads()
         v = st["v"].astype(np.float64)
         w = st["w"].astype(np.float64)
         return 0.5 * self._engine.mass * (v**2).sum(axis=(1, 2)) + 0.5 * self._engine.inertia * (w**2).sum(axis=(1, 2))

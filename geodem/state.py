@@ -202,7 +202,7 @@ class State:
                                            _f32(history["bc_shear"]))
         return True
 
-    def state(self) -> dict[str, np.ndarray]:
+    def beads(self) -> dict[str, np.ndarray]:
         """Current x (m), v (m/s), w (rad/s) as (E, N, 3) float32 arrays."""
         n = self.model.n_beads
         return {name: getattr(self, name).to_numpy()[self.cur, :, :n] for name in ("x", "v", "w")}
@@ -386,7 +386,7 @@ class State:
         and the clump lists (:meth:`object_history`); with a gripper gr_pos (E, 3) m, gr_yaw (E,)
         rad, gr_open (E,) m. :meth:`bed_object`, :meth:`bed_gripper` and
         :meth:`geodem.engine.BeadEngine.restore_bed` read one env's of it back."""
-        snap = dict(self.state())
+        snap = dict(self.beads())
         snap.update(self.history())
         if self.model.has_object:
             snap["object_index"] = np.asarray(object_index)
