@@ -6,12 +6,15 @@
     python -m geodem_rl.campaign status campaign/*                              # where each run stands
 
 A packed run (the protocol: docs/campaign.md) is a folder of four files, replaced in place on every
-save: ``run.json`` and ``episodes.csv`` as :mod:`geodem_rl.train` wrote them, ``checkpoint.pt`` (the
-latest checkpoint: actor and critic weights in float32, the Adam moments in bfloat16, ~3.9 MB
-instead of 5.8 MB) and ``state.json`` (iteration, env steps, phase, when, the commit, the physics
-version and force threshold). ``restore`` writes them back as a run directory whose latest checkpoint
-is the packed one (moments back in float32), so that ``train --resume`` continues from it; a resumed
-run is not bit-identical to an unkilled one (the moments lost precision), it continues the same run.
+save: ``run.json``, ``episodes.csv`` (and ``provenance.json``: one record per start or resume of the
+run, with its commit) as :mod:`geodem_rl.train` wrote them, ``checkpoint.pt`` (the latest checkpoint:
+actor and critic weights in float32, the Adam moments in bfloat16, ~3.9 MB instead of 5.8 MB) and
+``state.json`` (iteration, env steps, phase, when, the physics version and force threshold;
+``commit`` is the code the run last trained with, ``trained_at`` every commit it trained with,
+``saved_at`` the checkout that packed it). ``restore`` writes them back as a run directory whose
+latest checkpoint is the packed one (moments back in float32), so that ``train --resume`` continues
+from it; a resumed run is not bit-identical to an unkilled one (the moments lost precision), it
+continues the same run.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ __all__ = ["save", "restore", "status", "plateau", "PACKED_MOMENTS"]
 
 PACKED_MOMENTS = ("exp_avg", "exp_avg_sq")  # the Adam state kept at reduced precision
 FILES = ("run.json", "episodes.csv", "checkpoint.pt", "state.json")
+SESSIONS = "provenance.json"  # written by train since 2026-12-21; packed and restored when present
 
 
 def _cast_moments(saved: dict, dtype) -> dict:
@@ -68,6 +72,9 @@ def save(run_dir: str | Path, dest: str | Path) -> dict:
     tmp.replace(out / "checkpoint.pt")
     shutil.copyfile(run / "run.json", out / "run.json")
     shutil.copyfile(run / "episodes.csv", out / "episodes.csv")
+    sessions = json.loads((run / SESSIONS).read_text()) if (run / SESSIONS).is_file() else []
+    if sessions:
+        shutil.copyfile(run / SESSIONS, out / SESSIONS)
     state = {"iteration": int(saved["iter"]), "env_steps": int(infos.get("env_steps", 0)),
              "phase": infos.get("phase"), "source": ckpt.name,
              "saved_utc": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
@@ -75,6 +82,8 @@ def save(run_dir: str | Path, dest: str | Path) -> dict:
              # train runs the task's default threshold: the stored calibration of its physics preset
              **provenance("granular" if infos.get("phase") == "granular" else "tabletop",
                           settings.get("physics") or "fast")}
+    trained = list(dict.fromkeys(s["commit"] for s in sessions if s.get("commit")))
+    state.update(saved_at=state["commit"], trained_at=trained, commit=trained[-1] if trained else state["commit"])
     (out / "state.json").write_text(json.dumps(state, indent=2) + "\n")
     return state
 
@@ -109,6 +118,8 @@ def restore(src: str | Path, run_dir: str | Path, force: bool = False) -> Path:
     settings["run_dir"] = str(run)
     (run / "run.json").write_text(json.dumps(settings, indent=2) + "\n")
     shutil.copyfile(pack / "episodes.csv", run / "episodes.csv")
+    if (pack / SESSIONS).is_file():
+        shutil.copyfile(pack / SESSIONS, run / SESSIONS)
     return dst
 
 
@@ -171,7 +182,8 @@ def main(argv=None) -> int:
                 rise = "–" if r["rise"] is None else f"{r['rise']:+.3f}"
                 print(f"{r['run']}: {r['preset']} seed {r['seed']}, iteration {r['iteration']}, {r['env_steps']} env "
                       f"steps, {r['episodes']} episodes; running success {run}, rise over {args.span} env steps "
-                      f"{rise}{' (plateaued)' if r['plateaued'] else ''}; saved {r['saved_utc']} at {r['commit']}")
+                      f"{rise}{' (plateaued)' if r['plateaued'] else ''}; saved {r['saved_utc']}, "
+                      f"trained at {r['commit']}")
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

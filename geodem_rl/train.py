@@ -323,6 +323,7 @@ def train(args) -> Path:
     else:
         log.trim(0)
     (run_dir / "run.json").write_text(json.dumps(vars(args), indent=2, default=str) + "\n")
+    record_session(run_dir, resume_it)
     init_from = Path(args.init_from) if args.init_from else None
     start, last, t0 = 0, None, time.time()
     for k, phase in enumerate(phases):
@@ -368,6 +369,25 @@ def _ppo_overrides(items) -> dict:
         if key == "reward_scale" and not 0.0 < out[key] < float("inf"):
             raise ValueError(f"--ppo {item!r} is out of range: allowed 0 < reward_scale < inf")
     return out
+
+
+def record_session(run_dir: Path, first_iteration: int) -> dict:
+    """Append this start (or resume) of the run to ``run_dir/provenance.json``: when, from which
+    iteration, the commit, physics version and thread count it trains with; returns the record."""
+    import datetime
+    import os
+
+    import geodem
+
+    from .provenance import commit
+
+    path = run_dir / "provenance.json"
+    sessions = json.loads(path.read_text()) if path.is_file() else []
+    rec = {"started_utc": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+           "first_iteration": int(first_iteration), "commit": commit(), "physics_version": geodem.PHYSICS_VERSION,
+           "threads": int(os.environ.get("GEODEM_THREADS", 0)) or None}
+    path.write_text(json.dumps(sessions + [rec], indent=2) + "\n")
+    return rec
 
 
 def parse_args(argv=None) -> argparse.Namespace:

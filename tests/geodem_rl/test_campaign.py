@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from geodem_rl.campaign import FILES, PACKED_MOMENTS, plateau, restore, save, status
+from geodem_rl.campaign import FILES, PACKED_MOMENTS, SESSIONS, plateau, restore, save, status
 
 REPO = Path(__file__).resolve().parents[2]
 COMMITTED = sorted(p for p in (REPO / "campaign").glob("*") if (p / "state.json").is_file())
@@ -29,7 +29,10 @@ def test_a_packed_run_resumes_from_its_packed_files(tmp_path):
     full = torch.load(run / "tabletop" / "model_1.pt", weights_only=False)
     pack = tmp_path / "campaign" / "tiny"
     state = save(run, pack)
-    assert sorted(p.name for p in pack.iterdir()) == sorted(FILES)
+    assert sorted(p.name for p in pack.iterdir()) == sorted((*FILES, SESSIONS))
+    first = json.loads((run / SESSIONS).read_text())
+    assert len(first) == 1 and first[0]["first_iteration"] == 0
+    assert state["trained_at"] == [first[0]["commit"]] and state["commit"] == first[0]["commit"]
     assert (state["iteration"], state["phase"], state["env_steps"]) == (1, "tabletop", full["infos"]["env_steps"])
     assert state["physics_version"] >= 1 and state["threshold_n"] > 0
     assert (pack / "checkpoint.pt").stat().st_size < 0.8 * (run / "tabletop" / "model_1.pt").stat().st_size
@@ -46,6 +49,7 @@ def test_a_packed_run_resumes_from_its_packed_files(tmp_path):
     for a, b in zip(_moments(back), _moments(full)):
         assert a.dtype == torch.float32 and torch.equal(a, b.to(torch.bfloat16).float())
     assert json.loads((run2 / "run.json").read_text())["run_dir"] == str(run2)
+    assert json.loads((run2 / SESSIONS).read_text()) == first
     with pytest.raises(ValueError, match="already holds"):  # never over a run as new as the pack
         restore(pack, run2)
 
@@ -53,6 +57,8 @@ def test_a_packed_run_resumes_from_its_packed_files(tmp_path):
     assert main(["--run-dir", str(run2), "--resume", "--iterations", "3"]) == 0
     nxt = torch.load(run2 / "tabletop" / "model_2.pt", weights_only=False)
     assert nxt["iter"] == 2 and nxt["infos"]["env_steps"] == full["infos"]["env_steps"] + 6 * 2
+    sessions = json.loads((run2 / SESSIONS).read_text())  # the resume is recorded after the first start
+    assert sessions[:1] == first and len(sessions) == 2 and sessions[1]["first_iteration"] == 2
     step1 = max(float(s["step"]) for s in full["optimizer_state_dict"]["state"].values())
     step2 = max(float(s["step"]) for s in nxt["optimizer_state_dict"]["state"].values())
     assert step2 == pytest.approx(1.5 * step1)  # one more iteration of the same updates per iteration
