@@ -19,8 +19,8 @@ from geodem.shapes import ALL_OBJECTS, TRAIN_OBJECTS, UNSEEN_OBJECTS
 from .thresholds import calibrated_threshold
 from .terms import REWARD_OFFSET_M, SUCCESS_RISE_M
 
-__all__ = ["add_scene_arguments", "TaskConfig", "PHYSICS_PRESETS", "MODES", "parse_objects", "scene_config",
-           "PRESET_NOTES"]
+__all__ = ["add_scene_arguments", "TaskConfig", "DEFAULT_SCENES", "default_scene", "default_task", "PHYSICS_PRESETS",
+           "MODES", "parse_objects", "scene_config", "PRESET_NOTES"]
 
 MODES = ("tabletop", "granular")
 
@@ -211,16 +211,53 @@ def build_scene(cfg: TaskConfig, progress: bool = True) -> geodem.Scene:
     return geodem.Scene(scene_config(cfg), progress=progress)
 
 
+# The default scene of each mode: what `train`, `evaluate` and :func:`default_task` run when no scene
+# option is given, and where the README's headline figures are measured (why: docs/task.md, "Default
+# scene"). On the table the tomato can stands on its end, the object's contacts with the table resist
+# rolling (0.1) and the gripper travels at 0.1 m/s; in granular media the object lies in its stable pose
+# (the banked beds bury it so) at the preset's speeds. The campaign pins its scene with explicit flags.
+DEFAULT_SCENES = {
+    "tabletop": {"pose": "largest-face", "object_rolling_friction": 0.1, "travel_speed_m_s": 0.1,
+                 "closing_speed_m_s": None},
+    "granular": {"pose": "stable", "object_rolling_friction": 0.0, "travel_speed_m_s": None,
+                 "closing_speed_m_s": None},
+}
+
+
+def default_scene(mode: str, pose: str | None = None, object_rolling_friction: float | None = None,
+                  travel_speed_m_s: float | None = None, closing_speed_m_s: float | None = None) -> dict:
+    """The scene options of ``mode`` (``tabletop`` or ``granular``) as :func:`scene_record` writes them:
+    each one given, else the mode's default (:data:`DEFAULT_SCENES`; None speeds: the preset's)."""
+    if mode not in DEFAULT_SCENES:
+        raise ConfigError(f"mode = {mode!r} is out of range: allowed {' or '.join(MODES)}")
+    given = {"pose": pose, "object_rolling_friction": object_rolling_friction, "travel_speed_m_s": travel_speed_m_s,
+             "closing_speed_m_s": closing_speed_m_s}
+    return scene_record(**{**DEFAULT_SCENES[mode], **{k: v for k, v in given.items() if v is not None}})
+
+
+def default_task(mode: str = "tabletop", **fields) -> TaskConfig:
+    """A :class:`TaskConfig` of ``mode`` on its default scene (:data:`DEFAULT_SCENES`), the scene the
+    CLIs run; ``fields`` override any field, the scene's too. (``TaskConfig(...)`` alone keeps the
+    plain scene: stable pose, no rolling resistance, the preset's speeds.)"""
+    return TaskConfig(mode=mode, **{**scene_fields(**default_scene(mode)), **fields})
+
+
 def add_scene_arguments(ap) -> None:
-    """The CLIs' options of the scene beyond the physics preset (defaults: the reference scene)."""
+    """The CLIs' options of the scene beyond the physics preset (defaults: the mode's default scene,
+    :data:`DEFAULT_SCENES`)."""
+    tab, gran = DEFAULT_SCENES["tabletop"], DEFAULT_SCENES["granular"]
     ap.add_argument("--pose", choices=sorted(POSES), default=None,
-                    help="how objects are set down: stable (lowest centre of mass, default) or largest-face "
-                         "(the tomato can stands on its end; tabletop only)")
+                    help="how objects are set down: stable (lowest centre of mass) or largest-face (the tomato "
+                         f"can stands on its end; tabletop only). Default: {tab['pose']} on the table, "
+                         f"{gran['pose']} in granular media")
     ap.add_argument("--object-rolling-friction", type=float, default=None, metavar="MU",
-                    help="rolling resistance of the object on the table/floor (cdt at the clump spheres; default 0)")
+                    help="rolling resistance of the object on the table/floor (cdt at the clump spheres). "
+                         f"Default: {tab['object_rolling_friction']:g} on the table, "
+                         f"{gran['object_rolling_friction']:g} in granular media")
     ap.add_argument("--travel-speed", type=float, default=None, metavar="M_S",
                     help="the gripper's travel speed in moves and the approach, m/s (rotation follows at the "
-                         "preset's ratio; default: the preset's, fast 0.2, paper 0.1)")
+                         f"preset's ratio). Default: {tab['travel_speed_m_s']:g} on the table; in granular media "
+                         "the preset's (fast 0.2, paper 0.1)")
     ap.add_argument("--closing-speed", type=float, default=None, metavar="M_S",
                     help="each finger's closing speed in a grasp, m/s (default: the preset's, fast 0.1, paper 0.05)")
 
@@ -228,18 +265,17 @@ def add_scene_arguments(ap) -> None:
 def scene_record(pose: str = "stable", object_rolling_friction: float = 0.0,
                  travel_speed_m_s: float | None = None, closing_speed_m_s: float | None = None) -> dict:
     """The scene options as results record them (``pose``, ``object_rolling_friction``,
-    ``travel_speed_m_s``, ``closing_speed_m_s``); the defaults are the reference scene at the preset's
-    speeds."""
+    ``travel_speed_m_s``, ``closing_speed_m_s``); its own defaults are the plain scene (what results
+    written before the options existed ran on), not a mode's default scene."""
     return {"pose": pose, "object_rolling_friction": float(object_rolling_friction),
             "travel_speed_m_s": None if travel_speed_m_s is None else float(travel_speed_m_s),
             "closing_speed_m_s": None if closing_speed_m_s is None else float(closing_speed_m_s)}
 
 
-def scene_options(args) -> dict:
-    """:func:`scene_record` of :func:`add_scene_arguments`' options (None: the default)."""
-    return scene_record(args.pose or "stable",
-                        0.0 if args.object_rolling_friction is None else args.object_rolling_friction,
-                        args.travel_speed, getattr(args, "closing_speed", None))
+def scene_options(args, mode: str) -> dict:
+    """:func:`default_scene` of ``mode`` with :func:`add_scene_arguments`' options given."""
+    return default_scene(mode, args.pose, args.object_rolling_friction, args.travel_speed,
+                         getattr(args, "closing_speed", None))
 
 
 def scene_fields(**options) -> dict:

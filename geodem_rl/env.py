@@ -41,7 +41,7 @@ from geodem.errors import ConfigError, SimulationError
 from geodem.layout import make_layout
 
 from .approach_store import ApproachStore, approach_gripper, approach_key
-from .config import TaskConfig, build_scene, validate_task
+from .config import TaskConfig, build_scene, default_task, validate_task
 from .sensing import ACTION_NVEC, PRIVILEGED, History, filter_contacts, make_entry
 from .terms import distance_reward, lifted_between_fingers
 
@@ -55,12 +55,13 @@ TABLE_MARGIN_M = 0.15  # the table reaches this far beyond the container's footp
 class RetrievalEnv(VecEnv):
     """``cfg.num_envs`` retrieval episodes advanced together; see the module docstring.
 
-    cfg: a :class:`TaskConfig` (keyword overrides are applied on top). progress: show bank-building
+    cfg: a :class:`TaskConfig` (keyword overrides are applied on top; None: :func:`default_task` of the
+    overrides, the default scene of their mode). progress: show bank-building
     progress. Attributes follow rsl-rl-lib's ``VecEnv``; ``scene`` is the underlying geodem Scene.
     """
 
     def __init__(self, cfg: TaskConfig | None = None, progress: bool = True, **overrides):
-        cfg = validate_task(replace(cfg or TaskConfig(), **overrides))
+        cfg = validate_task(replace(cfg, **overrides) if cfg is not None else default_task(**overrides))
         self.cfg = cfg
         self.num_envs = cfg.num_envs
         self.num_actions = len(ACTION_NVEC)

@@ -117,8 +117,8 @@ def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = No
 def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float | None = None, physics: str = "fast",
              seed: int = 0, num_envs: int = 8, checkpoint: str | None = None, noise_levels=None, beads: int = 4000,
              progress: bool = True, watch: Watch | None = None, on_object=None, resume: dict | None = None,
-             pose: str = "stable", object_rolling_friction: float = 0.0, travel_speed_m_s: float | None = None,
-             closing_speed_m_s: float | None = None) -> dict:
+             pose: str | None = None, object_rolling_friction: float | None = None,
+             travel_speed_m_s: float | None = None, closing_speed_m_s: float | None = None) -> dict:
     """Evaluate ``method`` (a2g, a2g-push, oracle, checkpoint) per object; returns the JSON-ready dict
     ``{"method", "mode", "physics", "trials_per_object", "per_object", "average", ...}`` and, with
     ``noise_levels``, ``"noise_sweep": [{"force_noise_n", "average", "per_object"}…]`` (the table
@@ -130,10 +130,11 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     objects are kept, not re-run (each object's trials are seeded by its place in the list, so the
     rest come out as in one run).
     ``pose`` / ``object_rolling_friction`` / ``travel_speed_m_s`` / ``closing_speed_m_s``: the scene
-    options of :class:`geodem_rl.config.TaskConfig` (``layout.pose`` and the fields of those names)."""
+    options of :class:`geodem_rl.config.TaskConfig` (``layout.pose`` and the fields of those names);
+    each one left None is the mode's default scene's (:data:`geodem_rl.config.DEFAULT_SCENES`)."""
     from tqdm.auto import tqdm
 
-    from .config import TaskConfig, parse_objects, scene_fields, scene_record
+    from .config import TaskConfig, default_scene, parse_objects, scene_fields
     from .env import RetrievalEnv
     from .provenance import provenance
 
@@ -145,7 +146,7 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     t0 = time.time()
     bar = tqdm(total=len(names) * trials * len(levels), desc=f"{method} {mode}", unit="ep", disable=not progress)
     label = method
-    scene = scene_record(pose, object_rolling_friction, travel_speed_m_s, closing_speed_m_s)
+    scene = default_scene(mode, pose, object_rolling_friction, travel_speed_m_s, closing_speed_m_s)
     # results of another bed, physics version or force threshold do not mix: resume compares them too
     origin = {**({"beads": beads} if mode == "granular" else {}), **provenance(mode, physics)}
     commit = origin.pop("commit")
@@ -308,7 +309,7 @@ def main(argv=None) -> int:
                        args.num_envs, args.checkpoint, NOISE_SWEEP_N if args.noise_sweep else None, args.beads,
                        watch=Watch(args.replay, args.live) if (args.replay or args.live) else None,
                        on_object=(lambda part: _write_json(args.json_path, part)) if args.json_path else None,
-                       resume=resume, **scene_options(args))
+                       resume=resume, **scene_options(args, args.mode))
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -218,7 +218,7 @@ def _task_config(phase: Phase, args, seed: int, privileged_critic: bool = False,
 
     return TaskConfig(mode=phase.name, objects=parse_objects(args.objects), num_envs=phase.num_envs, seed=seed,
                       draw_seed=draw_seed, physics=args.physics, beads=args.beads, privileged_critic=privileged_critic,
-                      **scene_fields(**scene_options(args)))
+                      **scene_fields(**scene_options(args, phase.name)))
 
 
 def _make_env(phase: Phase, args, seed: int, privileged_critic: bool = False, draw_seed: int | None = None):
@@ -477,7 +477,7 @@ def main(argv=None) -> int:
         for mode, ckpt in runs:
             res = evaluate("checkpoint", mode, args.objects, args.eval_trials, physics=args.physics, seed=args.seed + 7,
                            num_envs=min(8, args.eval_trials), checkpoint=str(ckpt), beads=args.beads,
-                           **scene_options(args))
+                           **scene_options(args, mode))
             table = markdown_table(res)
             out = Path(args.run_dir) / f"eval_{mode}.json"
             out.write_text(json.dumps(dict(res, checkpoint=str(ckpt)), indent=2) + "\n")

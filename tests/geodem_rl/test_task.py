@@ -347,6 +347,8 @@ def test_evaluate_cli_writes_json_and_markdown(tmp_path):
     assert set(res["per_object"]) == {"cube"}
     rate = res["per_object"]["cube"]
     assert rate in (0.0, 0.5, 1.0) and res["average"] == rate  # 2 trials; one object: its rate is the average
+    # no scene option given: the table's default scene, recorded as such
+    assert (res["pose"], res["object_rolling_friction"], res["travel_speed_m_s"]) == ("largest-face", 0.1, 0.1)
     assert f"| a2g | {rate:.2f} | {rate:.2f} |" in md.read_text()  # the table shows the JSON's figures
     assert main(["--method", "checkpoint", "--objects", "cube"]) != 0  # no --checkpoint: a clear error
 
@@ -361,9 +363,12 @@ def test_evaluate_resumes_a_partial_result(tmp_path):
     import geodem
     from geodem_rl.config import TABLETOP_THRESHOLD_N
 
+    from geodem_rl.config import default_scene
+
     partial = {"method": "a2g", "mode": "tabletop", "physics": "fast", "trials_per_object": 1, "seed": 0,
                "force_noise_n": 0.2, "per_object": {"cube": 0.5}, "average": 0.5, "complete": False,
-               "physics_version": geodem.PHYSICS_VERSION, "threshold_n": TABLETOP_THRESHOLD_N, "commit": "abc1234"}
+               "physics_version": geodem.PHYSICS_VERSION, "threshold_n": TABLETOP_THRESHOLD_N, "commit": "abc1234",
+               **default_scene("tabletop")}
     out.write_text(json.dumps(partial))
     assert main(args + ["--resume"]) == 0
     res = json.loads(out.read_text())
@@ -380,10 +385,13 @@ def test_evaluate_resumes_a_partial_result(tmp_path):
     assert main(args + ["--resume"]) == 2  # written before results recorded them: refused
     out.write_text(json.dumps(dict(partial, trials_per_object=3)))
     assert main(args + ["--resume"]) == 2  # other settings: refused, naming the field
-    out.write_text(json.dumps(dict(partial, pose="largest-face")))
-    assert main(args + ["--resume"]) == 2  # measured with the can standing: not this scene
-    out.write_text(json.dumps(dict(partial, travel_speed_m_s=0.1)))
+    out.write_text(json.dumps(dict(partial, pose="stable")))
+    assert main(args + ["--resume"]) == 2  # measured with the can lying: not this scene
+    out.write_text(json.dumps(dict(partial, travel_speed_m_s=0.2)))
     assert main(args + ["--resume"]) == 2  # measured at another travel speed
+    scene_free = {k: v for k, v in partial.items() if k not in default_scene("tabletop")}
+    out.write_text(json.dumps(scene_free))
+    assert main(args + ["--resume"]) == 2  # written before results recorded the scene: the plain scene, not this
     assert main(args[:-2] + ["--resume"]) == 2  # nothing to resume from
 
 
@@ -402,7 +410,41 @@ def test_scene_options_stand_the_can_on_its_end_and_resist_its_rolling():
         assert st["x"][e, 2] == pytest.approx(0.1005 / 2, abs=0.003)
     lying = RetrievalEnv(TaskConfig(mode="tabletop", objects=("tomato_soup_can",), num_envs=1, seed=0), progress=False)
     axis = quat_rotate(lying.scene.object_state()["q"][0], np.array([1.0, 0.0, 0.0]))
-    assert abs(axis[2]) < 0.1  # by default it lies on its side
+    assert abs(axis[2]) < 0.1  # TaskConfig's own default is the plain scene: it lies on its side
+
+
+def test_the_clis_default_scene_is_the_table_review_scene_and_leaves_the_granular_scene_plain():
+    """No scene option given: `train`'s tabletop phase, `evaluate` and the gym wrapper run the table's
+    default scene (the can standing, rolling resistance 0.1, 0.1 m/s travel); a curriculum's granular
+    phase keeps the stable pose at the preset's speed; an option given applies to every phase."""
+    from geodem_rl.config import DEFAULT_SCENES, default_task
+    from geodem_rl.train import _task_config, parse_args, plan
+
+    def phases(argv):
+        args = parse_args(argv)
+        return {p.name: _task_config(p, args, 0) for p in plan(args)}
+
+    cfgs = phases([])  # the main job: the geotact curriculum
+    tab, gran = cfgs["tabletop"], cfgs["granular"]
+    assert (tab.layout.pose, tab.object_rolling_friction, tab.travel_speed_m_s) == ("largest-face", 0.1, 0.1)
+    assert (gran.layout.pose, gran.object_rolling_friction, gran.travel_speed_m_s) == ("stable", 0.0, None)
+    assert scene_config(gran).gripper.travel_speed_m_s == 0.2  # the fast preset's
+    given = phases(["--travel-speed", "0.3", "--object-rolling-friction", "0"])
+    assert {n: (c.travel_speed_m_s, c.object_rolling_friction) for n, c in given.items()} == {
+        "tabletop": (0.3, 0.0), "granular": (0.3, 0.0)}
+    assert given["tabletop"].layout.pose == "largest-face"  # what was not given stays the default
+    cfg = default_task("tabletop", objects=("ball",))
+    assert (cfg.layout.pose, cfg.object_rolling_friction, cfg.travel_speed_m_s) == ("largest-face", 0.1, 0.1)
+    assert default_task("tabletop", travel_speed_m_s=0.2).travel_speed_m_s == 0.2  # fields override the scene
+    assert default_task("granular").layout.pose == DEFAULT_SCENES["granular"]["pose"] == "stable"
+    import gymnasium as gym
+
+    import geodem_rl  # noqa: F401  (registers the env)
+
+    env = gym.make("geodem/Retrieval-v0", mode="tabletop", object="cube", seed=0)
+    task = env.unwrapped.task.cfg
+    assert (task.layout.pose, task.object_rolling_friction, task.travel_speed_m_s) == ("largest-face", 0.1, 0.1)
+    env.close()
 
 
 def test_travel_speed_sets_moves_and_rotation_and_a_slower_approach_launches_the_ball_less_far():
