@@ -439,8 +439,6 @@ def test_the_clis_default_scene_is_the_table_review_scene_and_leaves_the_granula
     assert default_task("granular").layout.pose == DEFAULT_SCENES["granular"]["pose"] == "stable"
     import gymnasium as gym
 
-    import geodem_rl  # noqa: F401  (registers the env)
-
     env = gym.make("geodem/Retrieval-v0", mode="tabletop", object="cube", seed=0)
     task = env.unwrapped.task.cfg
     assert (task.layout.pose, task.object_rolling_friction, task.travel_speed_m_s) == ("largest-face", 0.1, 0.1)
