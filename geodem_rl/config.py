@@ -54,7 +54,8 @@ def parse_objects(spec: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class TaskConfig:
-    """Everything that defines a retrieval task (defaults: the paper's task, docs/task.md).
+    """Everything that defines a retrieval task (defaults: the paper's task on the plain scene, docs/task.md;
+    :func:`default_task` puts it on its mode's default scene, as the CLIs do).
 
     mode: ``tabletop`` (no beads, the object rests on the table) or ``granular`` (buried in beads).
     objects: object names, one drawn per episode (uniformly, by the task's generator).
