@@ -74,10 +74,11 @@ def cache_dir() -> Path:
     return Path(root) / "beds"
 
 
-# Gripper fields that act only while it moves or closes: a settling bed never feels them, so they
-# stay out of the bank's key (tuning the grip force or the speeds reuses the banked beds).
+# Gripper fields that act only while it moves or closes, or only on what it reports: a settling bed
+# never feels them, so they stay out of the bank's key (tuning the grip force or the speeds reuses
+# the banked beds).
 _GRIPPER_MOTION_FIELDS = ("travel_speed_m_s", "rotation_speed_rad_s", "closing_speed_m_s", "force_limit_n",
-                          "stall_force_n", "lift_height_m", "lift_speed_m_s")
+                          "stall_force_n", "lift_height_m", "lift_speed_m_s", "tactile_mean")
 
 
 def _bank_key(cfg: SceneConfig) -> str:

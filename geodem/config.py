@@ -20,6 +20,7 @@ from .layout import EpisodeLayout
 
 __all__ = [
     "MaterialConfig",
+    "CylinderWall",
     "BedConfig",
     "PairConfig",
     "PairsConfig",
@@ -50,6 +51,25 @@ class MaterialConfig:
     density_kg_m3: float = 1050.0
 
 
+# A field added after the bank keys were first written: it stays out of every key while it has its
+# default, so that scenes that do not use it keep their banked beds and caches.
+_KEY_IF_SET = {"key": "if_set"}
+
+
+@dataclass(frozen=True)
+class CylinderWall:
+    """A vertical cylinder wall of infinite height about the axis (center_x_m, center_y_m), radius
+    ``radius_m``. ``inside``: beads are held inside it (a tube); otherwise kept out (a post). It has
+    the wall material; each env can remove it and put it back between steps
+    (:meth:`geodem.Scene.set_wall`), starting enabled if ``enabled``."""
+
+    center_x_m: float = 0.16
+    center_y_m: float = 0.16
+    radius_m: float = 0.05
+    inside: bool = True
+    enabled: bool = True
+
+
 @dataclass(frozen=True)
 class BedConfig:
     """The granular bed: monodisperse beads in an open-top box with its floor at z = 0.
@@ -73,6 +93,10 @@ class BedConfig:
     bank_size: int = 8  # settled beds kept per configuration
     gripper_inserted: bool = False  # banked beds settle around the gripper at its episode start pose
     settle_time_s: float = 1.0  # settling time before a bed is banked
+    # vertical cylinder walls beside the box's planes (history slots after the planes')
+    cylinders: tuple[CylinderWall, ...] = field(default=(), metadata=_KEY_IF_SET)
+    # beads may be fixed (Scene.set_fixed_beads): not integrated, no gravity, still pushing on the others
+    fixed_beads: bool = field(default=False, metadata=_KEY_IF_SET)
 
 
 @dataclass(frozen=True)
@@ -146,6 +170,8 @@ class GripperConfig:
     lift_height_m: float = 0.15
     lift_speed_m_s: float = 0.10
     material: MaterialConfig = field(default_factory=MaterialConfig)  # E and ν of the finger skin
+    # also keep the tactile reading averaged over the substeps of each step() (Scene.tactile(mean=True))
+    tactile_mean: bool = field(default=False, metadata=_KEY_IF_SET)
 
 
 @dataclass(frozen=True)
@@ -265,6 +291,18 @@ def _validate_bed(bed: BedConfig) -> None:
     _check(bed.initial in ("lattice", "settled"), "bed.initial", bed.initial, '"lattice" or "settled"')
     _integer("bed.bank_size", bed.bank_size, 1, 4096)
     _positive("bed.settle_time_s", bed.settle_time_s)
+    _check(isinstance(bed.fixed_beads, bool), "bed.fixed_beads", bed.fixed_beads, "True or False")
+    _check(isinstance(bed.cylinders, tuple) and len(bed.cylinders) <= 16, "bed.cylinders", bed.cylinders,
+           "a tuple of at most 16 CylinderWall")
+    for k, cyl in enumerate(bed.cylinders):
+        name = f"bed.cylinders[{k}]"
+        _check(isinstance(cyl, CylinderWall), name, cyl, "a CylinderWall")
+        for fld in ("center_x_m", "center_y_m"):
+            _check(_finite(getattr(cyl, fld)), f"{name}.{fld}", getattr(cyl, fld), "a finite number (m)")
+        _check(_finite(cyl.radius_m) and cyl.radius_m > (r if cyl.inside else 0.0), f"{name}.radius_m",
+               cyl.radius_m, f"> {'bead_radius_m = ' + format(r, 'g') if cyl.inside else '0'} m")
+        for fld in ("inside", "enabled"):
+            _check(isinstance(getattr(cyl, fld), bool), f"{name}.{fld}", getattr(cyl, fld), "True or False")
     if bed.lattice is not None:
         ok = len(bed.lattice) == 3 and all(isinstance(n, numbers.Integral) and n >= 1 for n in bed.lattice)
         _check(ok, "bed.lattice", bed.lattice, "None or three positive integers (nx, ny, nz)")
@@ -330,6 +368,7 @@ def _validate_parts(cfg: SceneConfig) -> None:
     _check(g.max_opening_m > 2 * g.finger_radius_m, "gripper.max_opening_m", g.max_opening_m,
            f"> 2 × finger_radius_m = {2 * g.finger_radius_m:g}")
     _validate_material("gripper.material", g.material)
+    _check(isinstance(g.tactile_mean, bool), "gripper.tactile_mean", g.tactile_mean, "True or False")
     vmax = cfg.sim.max_speed_m_s  # fingers no faster than the beads' speed guard (finger_near)
     for name in ("travel_speed_m_s", "closing_speed_m_s", "lift_speed_m_s"):
         _check(getattr(g, name) <= vmax, f"gripper.{name}", getattr(g, name),
@@ -392,7 +431,8 @@ def config_hash(*parts) -> str:
 
     def plain(o):
         if dataclasses.is_dataclass(o):
-            return {k: plain(v) for k, v in dataclasses.asdict(o).items()}
+            return {f.name: plain(getattr(o, f.name)) for f in dataclasses.fields(o)
+                    if not (f.metadata.get("key") == "if_set" and getattr(o, f.name) == f.default)}
         if isinstance(o, (list, tuple)):
             return [plain(v) for v in o]
         if isinstance(o, dict):

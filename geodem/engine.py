@@ -27,7 +27,7 @@ from .errors import SimulationError
 from .kernels.dynamics import ERR_OVERLAP, ERR_SPEED, advance_bead, advance_clump, pair_forces
 from .kernels.grid import ERR_LIST_OVERFLOW, ERR_SLOT_OVERFLOW, build_grid_env, build_list_bead, build_list_clump, \
     build_mirror
-from .kernels.gripper import read_tactile, update_gripper
+from .kernels.gripper import add_object_tactile, read_tactile, read_tactile_mean, update_gripper
 from .kernels.guards import report_guard
 from .kernels.rigid import integrate_object, update_clump_sphere
 from .model import Model
@@ -83,6 +83,7 @@ class BeadEngine:
         self.active_ids = ti.field(ti.i32, shape=E)
         self.active = ti.field(ti.i32, shape=E)
         self.carry = ti.field(ti.i32, shape=E)  # envs whose state must move to the other buffer
+        self.tac_clear = ti.field(ti.i32, shape=E)  # envs whose step-mean tactile sums start afresh
         self.n_active = E
         self.active_ids.from_numpy(np.arange(E, dtype=np.int32))
         self.active.fill(1)
@@ -224,6 +225,8 @@ class BeadEngine:
         if ti.static(self.model.has_object):
             integrate_object(self.model, self.state, e, par)
         if ti.static(self.model.has_gripper):
+            if ti.static(self.model.tactile_mean):  # this substep's object contacts, before the fingers move
+                add_object_tactile(self.model, self.state, e)
             update_gripper(self.model, self.state, e)
 
     # ----------------------------------------------------------------------------------------------
@@ -290,6 +293,9 @@ class BeadEngine:
         for e in range(self.model.n_envs):
             read_tactile(self.model, self.state, e, 0)
             read_tactile(self.model, self.state, e, 1)
+            if ti.static(self.model.tactile_mean):  # an env that did not run reads its old sums again
+                read_tactile_mean(self.model, self.state, e, 0)
+                read_tactile_mean(self.model, self.state, e, 1)
 
     # ----------------------------------------------------------------------------------------------
     def run(self, n_sub: int, env_ids: np.ndarray | None = None) -> np.ndarray | int:
@@ -455,6 +461,17 @@ class BeadEngine:
         if self.state.bed_object(bed) is not None:
             self.state.set_object_history(e, bed)
 
+    def set_fixed(self, e: int, fixed) -> None:
+        """Hold env e's beads marked in ``fixed`` (N,) in place (``bed.fixed_beads`` scenes)."""
+        self.state.write_fixed(e, fixed)
+
+    def set_walls(self, e: int, on) -> None:
+        """Give env e the cylinder walls marked in ``on`` (C,) and remove the others. With an object the
+        lists are rebuilt (which clump spheres are near a wall is decided there)."""
+        self.state.write_walls(e, on)
+        if self.model.has_object:
+            self._mark_rebuild(e)
+
     # Objects
     def set_object(self, e: int, local: np.ndarray, mass: float, inertia, x, q, v=(0, 0, 0), w=(0, 0, 0)) -> None:
         """Place env e's object (:meth:`geodem.state.State.write_object`); its lists are rebuilt."""
@@ -492,8 +509,15 @@ class BeadEngine:
     def gripper_state(self) -> dict[str, np.ndarray]:
         return self.state.gripper_state()
 
-    def tactile(self) -> dict[str, np.ndarray]:
-        return self.state.tactile()
+    def clear_tactile_sums(self, ids: np.ndarray) -> None:
+        """Start the step-mean tactile sums of the envs ``ids`` afresh (``gripper.tactile_mean``)."""
+        mask = np.zeros(self.model.n_envs, dtype=np.int32)
+        mask[np.asarray(ids, dtype=np.int64)] = 1
+        self.tac_clear.from_numpy(mask)
+        self.state.clear_tactile_sums(self.tac_clear)
+
+    def tactile(self, mean: bool = False) -> dict[str, np.ndarray]:
+        return self.state.tactile(mean)
 
     # Whole-env state
     def env_states(self, ids) -> list[dict[str, np.ndarray]]:

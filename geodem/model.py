@@ -93,6 +93,7 @@ class Model:
         self.finger_radius = g.finger_radius_m  # m
         self.finger_length = g.finger_length_m  # m
         self.min_opening = 2.0 * g.finger_radius_m  # m
+        self.tactile_mean = self.has_gripper and bool(g.tactile_mean)  # also the step-mean tactile reading
         self.force_limit = g.force_limit_n  # N
         self.stall_force = g.stall_force_n  # N
         self.max_opening = g.max_opening_m  # m
@@ -114,7 +115,15 @@ class Model:
         self.law_of = pair_law(cfg.objects.material, g.material, r_star=rc * rf / (rc + rf), m_star=ref_object_mass,
                                coefficients=coefficients(pr.object_finger))
         self.planes = planes(cfg)  # (inward unit normal, offset m)
-        self.n_planes = max(1, len(self.planes))  # plane-history slots per bead and clump sphere
+        # vertical cylinder walls: (axis x m, axis y m, radius m, +1 beads inside / −1 outside); each
+        # env enables or removes each one at run time (State.cyl_on)
+        self.cylinder_configs = tuple(bed.cylinders)
+        self.cylinders = [(c.center_x_m, c.center_y_m, c.radius_m, 1.0 if c.inside else -1.0) for c in bed.cylinders]
+        # wall-history slots per bead and clump sphere: the planes', then the cylinders'
+        self.n_plane_walls = len(self.planes)
+        self.n_walls = self.n_plane_walls + len(self.cylinders)
+        self.n_planes = max(1, self.n_walls)
+        self.has_fixed = bool(bed.fixed_beads)  # beads may be fixed (State.fixed)
         # Grid over the box footprint and its height; cells are at least 1 / CELL_REACH of the list
         # cut-off wide, and a list scans CELL_REACH cells each way.
         cell = cut / CELL_REACH

@@ -97,6 +97,8 @@ class Scene:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise ConfigError(f"n = {n!r} is out of range: allowed an integer >= 0 (substeps)")
         ids = np.arange(self.num_envs) if env_ids is None else np.unique(self._env_ids(env_ids))
+        if self.config.gripper.enabled and self.config.gripper.tactile_mean and n > 0:
+            self._engine.clear_tactile_sums(ids)  # the step-mean reading covers this call
         target = self.substeps[ids] + int(n)
         tripped: list[SimulationError] = []
         while ids.size:
@@ -270,6 +272,69 @@ class Scene:
             arrays.append(a)
         for k, e in enumerate(ids):
             self._engine.set_env(int(e), arrays[0][k], arrays[1][k], arrays[2][k])
+            self.substeps[e] = 0
+
+    def set_fixed_beads(self, env_ids, fixed) -> None:
+        """Hold beads in place (a scene with ``bed.fixed_beads``): ``fixed`` (N,) or (len(env_ids), N)
+        bool, True for each bead to fix, False to free it. A fixed bead is not integrated and feels no
+        gravity; it stays at rest where it is and still pushes on every body that touches it (a rough
+        floor). Its contact histories are kept."""
+        if not self.config.bed.fixed_beads:
+            raise ConfigError("this scene cannot fix beads: set bed.fixed_beads = True in its SceneConfig")
+        ids = self._env_ids(env_ids)
+        a = np.asarray(fixed)
+        if a.dtype != bool or a.shape not in ((self.num_beads,), (len(ids), self.num_beads)):
+            raise ConfigError(f"fixed must be a bool array of shape {(self.num_beads,)} or "
+                              f"{(len(ids), self.num_beads)}; got {a.dtype} {a.shape}")
+        a = np.broadcast_to(a, (len(ids), self.num_beads))
+        for k, e in enumerate(ids):
+            self._engine.set_fixed(int(e), a[k])
+
+    def fixed_beads(self) -> np.ndarray:
+        """Which beads are fixed, (num_envs, N) bool (all False without ``bed.fixed_beads``)."""
+        if not self.config.bed.fixed_beads:
+            return np.zeros((self.num_envs, self.num_beads), dtype=bool)
+        return self._engine.state.fixed.to_numpy()[:, : self.num_beads] != 0
+
+    def set_wall(self, index: int, enabled: bool, env_ids=None) -> None:
+        """Put cylinder wall ``index`` (``bed.cylinders[index]``) back (``enabled``) or remove it, in
+        the envs ``env_ids`` (all if None), between steps. Every other contact keeps its history;
+        the beads' history with this wall starts afresh when it comes back."""
+        n = len(self.config.bed.cylinders)
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n:
+            raise ConfigError(f"index = {index!r} is out of range: allowed an integer in [0, {n - 1}] "
+                              f"(bed.cylinders has {n})" if n else
+                              "this scene has no cylinder walls: set bed.cylinders in its SceneConfig")
+        if not isinstance(enabled, (bool, np.bool_)):
+            raise ConfigError(f"enabled = {enabled!r} is out of range: allowed True or False")
+        on = self.walls_enabled()
+        for e in self._env_ids(env_ids):
+            on[e, index] = bool(enabled)
+            self._engine.set_walls(int(e), on[e])
+
+    def walls_enabled(self) -> np.ndarray:
+        """Which cylinder walls each env has, (num_envs, len(bed.cylinders)) bool."""
+        if not self.config.bed.cylinders:
+            return np.zeros((self.num_envs, 0), dtype=bool)
+        return self._engine.state.cyl_on.to_numpy() != 0
+
+    def bed_state(self, env: int) -> dict[str, np.ndarray]:
+        """Env ``env``'s bed in the saved-bed format (what the bed bank stores; no env axis): bead
+        ``x`` (N, 3) m, ``v`` m/s, ``w`` rad/s; their Verlet lists ``nbr_count``, ``nbr`` and tangential
+        histories ``shear`` (N, K, 3) m (bead–bead), ``wall_shear`` (N, P, 3) m (the planes, then the
+        cylinder walls), ``x_ref`` (the list build's positions, m); with ``bed.fixed_beads`` ``fixed``
+        (N,), with cylinder walls ``cyl_on`` (C,); with an object its index into ``objects.shapes``,
+        pose, momenta and clump lists; with a gripper its pose. :meth:`set_bed_state` puts it back,
+        in this env or another, of this scene or another of the same config, with every history."""
+        e = int(self._env_ids([env])[0])
+        return {k: v[e].copy() for k, v in self._snapshot().items()}
+
+    def set_bed_state(self, env_ids, bed: dict) -> None:
+        """Restore a bed taken by :meth:`bed_state` (or a bank's) into each env of ``env_ids``, with its
+        contact history; the env's clock restarts. The gripper, if any, is placed at rest where the bed
+        had it."""
+        for e in self._env_ids(env_ids):
+            self._restore(int(e), bed)
             self.substeps[e] = 0
 
     def settle(self, max_time_s: float, ke_per_bead_j: float = 0.0, progress: bool = True,
@@ -490,8 +555,11 @@ class Scene:
         self._require("gripper")
         return self._engine.gripper_state()
 
-    def tactile(self) -> dict[str, np.ndarray]:
-        """Tactile readout of both fingers, sampled at the last substep of the last :meth:`step`.
+    def tactile(self, mean: bool = False) -> dict[str, np.ndarray]:
+        """Tactile readout of both fingers, sampled at the last substep of the last :meth:`step`; with
+        ``mean`` (a scene with ``gripper.tactile_mean``), averaged over that call's substeps instead:
+        each touching body's force is its mean over the substeps (zero where it did not touch), its
+        point the force-weighted mean of its points, ``count`` the bodies that touched at any substep.
 
         In each finger's frame (origin at the centre of the finger base, z along the finger towards
         the tip, x along the closing axis towards the other finger, y = z × x), with contacts grouped
@@ -501,7 +569,9 @@ class Scene:
         on the finger surface (zeros when untouched); ``count`` (E, 2), the grouped contacts.
         Finger 0 is the left one (+y of the gripper)."""
         self._require("gripper")
-        return self._engine.tactile()
+        if mean and not self.config.gripper.tactile_mean:
+            raise ConfigError("mean = True needs a scene with gripper.tactile_mean = True")
+        return self._engine.tactile(bool(mean))
 
     def finger_frames(self) -> tuple[np.ndarray, np.ndarray]:
         """Origins (E, 2, 3) m and axes (E, 2, 3, 3) of the finger frames in the world (rows: x, y, z

@@ -43,6 +43,12 @@ class State:
         self.old_shear = ti.field(vec, shape=(E, N, K))
         self.wall_shear = ti.field(vec, shape=(E, N, P))  # tangential history with each plane, m
         self.x_ref = ti.field(vec, shape=(E, N))  # position at the last list build, m
+        if md.cylinders:  # whether each env has each cylinder wall (1) or has had it removed (0)
+            self.cyl_on = ti.field(ti.i32, shape=(E, len(md.cylinders)))
+            self.cyl_on.from_numpy(np.tile(np.array([[int(c.enabled) for c in md.cylinder_configs]], np.int32),
+                                           (E, 1)))
+        if md.has_fixed:  # beads held in place (1): not integrated, at rest
+            self.fixed = ti.field(ti.i32, shape=(E, N))
         if md.half_lists:
             # each pair's result in both beads' rows (see kernels/dynamics.py), slot for slot with
             # the lists: force on the row's bead and overlap (−1 when apart), N and m; torque on it, N m
@@ -134,6 +140,20 @@ class State:
         self.tac_force = ti.field(vec, shape=(E, 2))  # the largest grouped contact's force, N
         self.tac_point = ti.field(vec, shape=(E, 2))  # and its point, m
         self.tac_count = ti.field(ti.i32, shape=(E, 2))  # grouped contacts
+        if self.model.tactile_mean:
+            # sums over the substeps of a step (finger frame): each bead's force on each finger, N, and
+            # its contact point weighted by the force's magnitude (x, y, z: N m; w: N); the object's
+            # grouped contact the same; the substeps summed
+            vec4 = ti.types.vector(4, ti.f32)
+            self.bf_sum = ti.field(vec, shape=(E, N, 2))
+            self.bf_psum = ti.field(vec4, shape=(E, N, 2))
+            self.obj_fsum = ti.field(vec, shape=(E, 2))
+            self.obj_psum = ti.field(vec4, shape=(E, 2))
+            self.tac_substeps = ti.field(ti.i32, shape=E)
+            self.tacm_net = ti.field(vec, shape=(E, 2))  # the step-mean reading, as tac_*
+            self.tacm_force = ti.field(vec, shape=(E, 2))
+            self.tacm_point = ti.field(vec, shape=(E, 2))
+            self.tacm_count = ti.field(ti.i32, shape=(E, 2))
         if not self.model.has_object:  # the finger kernels read these; keep them defined
             self.gr_object_force.fill(0)
 
@@ -194,6 +214,10 @@ class State:
         self._write_history(e, np.ascontiguousarray(history["nbr_count"], dtype=np.int32),
                             np.ascontiguousarray(history["nbr"], dtype=np.int32), _f32(history["shear"]),
                             _f32(history["wall_shear"]), _f32(history["x_ref"]))
+        if self.model.has_fixed:
+            self.write_fixed(e, history.get("fixed", np.zeros(self.model.n_beads, np.int32)))
+        if self.model.cylinders and "cyl_on" in history:
+            self.write_walls(e, history["cyl_on"])
         if self.model.has_object:
             if "bc_count" not in history:
                 return False
@@ -201,6 +225,20 @@ class State:
                                            np.ascontiguousarray(history["bc_nbr"], dtype=np.int32),
                                            _f32(history["bc_shear"]))
         return True
+
+    def write_fixed(self, e: int, fixed) -> None:
+        """Mark env e's fixed beads: ``fixed`` (N,) bool or 0/1 (``bed.fixed_beads`` scenes)."""
+        a = np.zeros(self.fixed.shape[1], np.int32)
+        a[: self.model.n_beads] = np.asarray(fixed).astype(bool)
+        col = self.fixed.to_numpy()
+        col[e] = a
+        self.fixed.from_numpy(col)
+
+    def write_walls(self, e: int, on) -> None:
+        """Which cylinder walls env e has: ``on`` (C,) bool or 0/1."""
+        a = self.cyl_on.to_numpy()
+        a[e] = np.asarray(on).astype(bool)
+        self.cyl_on.from_numpy(a)
 
     def beads(self) -> dict[str, np.ndarray]:
         """Current x (m), v (m/s), w (rad/s) as (E, N, 3) float32 arrays."""
@@ -210,7 +248,8 @@ class State:
     def history(self) -> dict[str, np.ndarray]:
         """Contact lists and tangential history of every env (restorable with :meth:`write_history`):
         nbr_count (E, N), nbr (E, N, K), shear (E, N, K, 3) m, wall_shear (E, N, P, 3) m, x_ref
-        (E, N, 3) m, and with an object bc_count (E, N), bc_nbr (E, N, Kb), bc_shear (E, N, Kb, 3) m.
+        (E, N, 3) m, with an object bc_count (E, N), bc_nbr (E, N, Kb), bc_shear (E, N, Kb, 3) m, with
+        ``bed.fixed_beads`` fixed (E, N) (1: held in place) and with cylinder walls cyl_on (E, C) (1: there).
         With ``half`` lists a pair's history lives in its owner's slot; the partner's slot reads it
         negated, as ``full`` lists hold it, so a saved bed is the same either way."""
         md = self.model
@@ -231,6 +270,8 @@ class State:
             "x_ref": self.x_ref.to_numpy()[:, :n],
             **({k: getattr(self, k).to_numpy()[:, :n] for k in ("bc_count", "bc_nbr", "bc_shear")}
                if md.has_object else {}),
+            **({"fixed": self.fixed.to_numpy()[:, :n]} if md.has_fixed else {}),
+            **({"cyl_on": self.cyl_on.to_numpy()} if md.cylinders else {}),
         }
 
     # ----------------------------------------------------------------------------------------------
@@ -370,11 +411,26 @@ class State:
             "stalls": self.gr_stalls.to_numpy(), "object_force": self.gr_object_force.to_numpy(),
         }
 
-    def tactile(self) -> dict[str, np.ndarray]:
-        """Readout of the last substep, finger frame: net (E, 2, 3) N, force (E, 2, 3) N and point
-        (E, 2, 3) m of the largest grouped contact, count (E, 2)."""
-        return {"net": self.tac_net.to_numpy(), "force": self.tac_force.to_numpy(),
-                "point": self.tac_point.to_numpy(), "count": self.tac_count.to_numpy()}
+    def tactile(self, mean: bool = False) -> dict[str, np.ndarray]:
+        """Readout of the last substep (or, with ``mean``, averaged over the last step's substeps),
+        finger frame: net (E, 2, 3) N, force (E, 2, 3) N and point (E, 2, 3) m of the largest grouped
+        contact, count (E, 2)."""
+        p = "tacm_" if mean else "tac_"
+        return {k: getattr(self, p + k).to_numpy() for k in ("net", "force", "point", "count")}
+
+    @ti.kernel
+    def clear_tactile_sums(self, active: ti.template()):
+        """Empty the step sums of the envs marked in ``active`` (the start of a step)."""
+        for e, i in ti.ndrange(self.model.n_envs, self.bf_sum.shape[1]):
+            if active[e]:
+                for f in ti.static(range(2)):
+                    self.bf_sum[e, i, f] = ti.Vector([0.0, 0.0, 0.0])
+                    self.bf_psum[e, i, f] = ti.Vector([0.0, 0.0, 0.0, 0.0])
+                    if i == 0:
+                        self.obj_fsum[e, f] = ti.Vector([0.0, 0.0, 0.0])
+                        self.obj_psum[e, f] = ti.Vector([0.0, 0.0, 0.0, 0.0])
+                if i == 0:
+                    self.tac_substeps[e] = 0
 
     # ----------------------------------------------------------------------------------------------
     # A saved (banked) bed: the beads, their lists and contact history, the object and its clump
@@ -422,7 +478,9 @@ class State:
         "obj_x_ref", "obj_q_ref", "obj_rmax", "cl_pos", "cl_vel", "cl_finger_force", "cl_finger_point",
         "gr_pos", "gr_yaw", "gr_axes", "gr_open", "gr_vel", "gr_yaw_rate", "gr_open_rate", "gr_steps_left",
         "gr_closing", "gr_object_force", "gr_fc_ref", "bead_finger_shear", "bf_force", "bf_point",
-        "tac_net", "tac_force", "tac_point", "tac_count",
+        "tac_net", "tac_force", "tac_point", "tac_count", "fixed", "cyl_on",
+        "bf_sum", "bf_psum", "obj_fsum", "obj_psum", "tac_substeps", "tacm_net", "tacm_force", "tacm_point",
+        "tacm_count",
     )
 
     def _state_fields(self):

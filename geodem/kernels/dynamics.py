@@ -15,9 +15,9 @@ v ← v + (F/m + g) dt, ω ← ω + τ/I dt, x ← x + v dt.
 import taichi as ti
 
 from ..contact import clear_history, hertz_mindlin, hertz_mindlin_parts
-from .gripper import BEAD_PUSH_SCALE, finger_contact, finger_near
+from .gripper import BEAD_PUSH_SCALE, add_bead_tactile, finger_contact, finger_near
 from .guards import flag_rebuild, report_guard
-from .planes import plane_gap
+from .planes import wall_gap
 from .rigid import clump_forces, clump_world
 
 __all__ = ["pair_forces", "advance_bead", "advance_clump", "ERR_SPEED", "ERR_OVERLAP"]
@@ -118,9 +118,9 @@ def advance_bead(md: ti.template(), st: ti.template(), gd: ti.template(), e, i, 
                 max_delta = ti.max(max_delta, delta)
             else:
                 clear_history(st.bc_shear, e, i, k)
-    for p in ti.static(range(len(md.planes))):
-        normal, gap = plane_gap(md, p, xi)
-        if gap < r:
+    for p in ti.static(range(md.n_walls)):
+        normal, gap, on = wall_gap(md, st, e, p, xi)
+        if on != 0 and gap < r:
             n = -normal
             delta = r - gap
             v_rel = vi + r * wi.cross(n)
@@ -143,6 +143,9 @@ def advance_bead(md: ti.template(), st: ti.template(), gd: ti.template(), e, i, 
                     push = -f.dot(ey) if fi == 0 else f.dot(ey)
                     ti.atomic_add(st.gr_bead_push[e, fi], ti.cast(ti.round(push * BEAD_PUSH_SCALE), ti.i32))
                     ti.atomic_max(st.gr_bead_max[e, fi], f.norm())
+                if ti.static(md.tactile_mean):
+                    if delta > 0.0:
+                        add_bead_tactile(md, st, e, i, fi, -f, point)
                 if record:
                     if delta > 0.0:
                         st.bf_force[e, i, fi] = -f
@@ -157,6 +160,11 @@ def advance_bead(md: ti.template(), st: ti.template(), gd: ti.template(), e, i, 
     if ti.static(md.rotation):
         w_new = wi + torque * (md.dt / md.inertia)
     x_new = xi + v_new * md.dt
+    if ti.static(md.has_fixed):
+        if st.fixed[e, i] != 0:  # a fixed bead stays where it is, at rest (its contacts still push the others)
+            v_new = ti.Vector([0.0, 0.0, 0.0])
+            w_new = ti.Vector([0.0, 0.0, 0.0])
+            x_new = xi
     st.x[1 - par, e, i] = x_new
     st.v[1 - par, e, i] = v_new
     st.w[1 - par, e, i] = w_new

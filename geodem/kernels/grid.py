@@ -15,7 +15,7 @@ import taichi as ti
 
 from .gripper import finger_centre, finger_near
 from .guards import report_guard
-from .planes import plane_gap
+from .planes import wall_gap
 from .rigid import clump_world
 
 __all__ = ["CELL_REACH", "cell_coords", "build_grid_env", "build_list_bead", "build_mirror", "build_list_clump",
@@ -237,9 +237,9 @@ def build_list_clump(md: ti.template(), st: ti.template(), gd: ti.template(), e,
         st.cl_x_ref[e, s] = p
         rc = md.clump_radius
         active = cnt > 0
-        for pl in ti.static(range(len(md.planes))):
-            _, gap = plane_gap(md, pl, p)
-            if gap < rc + md.skin:
+        for pl in ti.static(range(md.n_walls)):
+            _, gap, on = wall_gap(md, st, e, pl, p)
+            if on != 0 and gap < rc + md.skin:
                 active = True
         if ti.static(md.has_gripper):
             for fi in ti.static(range(2)):

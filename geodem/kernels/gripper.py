@@ -13,7 +13,8 @@ from ..contact import clear_history, hertz_mindlin
 from .guards import flag_rebuild
 
 __all__ = ["BEAD_PUSH_SCALE", "finger_axes", "set_axes", "finger_centre", "finger_segment", "finger_near",
-           "finger_contact", "update_gripper", "read_tactile"]
+           "finger_contact", "update_gripper", "finger_frame", "read_tactile", "add_bead_tactile", "add_object_tactile",
+           "read_tactile_mean"]
 
 BEAD_PUSH_SCALE = 1.0e4  # fixed-point units per N of the beads' summed push on a finger (0.1 mN)
 
@@ -164,6 +165,18 @@ def update_gripper(md: ti.template(), st: ti.template(), e):
 
 
 @ti.func
+def finger_frame(md: ti.template(), st: ti.template(), e, fi: ti.template()):
+    """Finger fi's frame: the rotation from world to finger axes (rows x, y, z) and its origin, the
+    centre of the finger base (world, m)."""
+    _, upper, sign = finger_segment(md, st, e, fi)
+    _, ey = finger_axes(st, e)
+    ax = -sign * ey  # towards the other finger
+    az = ti.Vector([0.0, 0.0, -1.0])  # towards the tip
+    ay = az.cross(ax)
+    return ti.Matrix.rows([ax, ay, az]), upper
+
+
+@ti.func
 def read_tactile(md: ti.template(), st: ti.template(), e, fi: ti.template()):
     """Reduce finger fi's contacts of the last substep into its tactile reading (finger frame).
 
@@ -171,11 +184,7 @@ def read_tactile(md: ti.template(), st: ti.template(), e, fi: ti.template()):
     object form one contact (summed force, force-weighted centroid). Writes the net force, the
     largest grouped contact's force and point, and the number of grouped contacts.
     """
-    lower, upper, sign = finger_segment(md, st, e, fi)
-    _, ey = finger_axes(st, e)
-    ax = -sign * ey  # towards the other finger
-    az = ti.Vector([0.0, 0.0, -1.0])  # towards the tip
-    ay = az.cross(ax)
+    to_frame, upper = finger_frame(md, st, e, fi)
     net = ti.Vector([0.0, 0.0, 0.0])
     best_f = ti.Vector([0.0, 0.0, 0.0])
     best_p = ti.Vector([0.0, 0.0, 0.0])
@@ -209,7 +218,6 @@ def read_tactile(md: ti.template(), st: ti.template(), e, fi: ti.template()):
                 best2 = fo.dot(fo)
                 best_f = fo
                 best_p = po / wsum
-    to_frame = ti.Matrix.rows([ax, ay, az])
     st.tac_net[e, fi] = to_frame @ net
     st.tac_force[e, fi] = to_frame @ best_f
     point = ti.Vector([0.0, 0.0, 0.0])
@@ -217,3 +225,83 @@ def read_tactile(md: ti.template(), st: ti.template(), e, fi: ti.template()):
         point = to_frame @ (best_p - upper)
     st.tac_point[e, fi] = point
     st.tac_count[e, fi] = count
+
+
+@ti.func
+def _add_sample(fsum: ti.template(), psum: ti.template(), idx, to_frame, origin, f, p):
+    """Add one substep's contact (force f on the finger and its point p, world) to a step sum in the
+    finger frame: the force, and the point weighted by the force's magnitude."""
+    ff = to_frame @ f
+    pf = to_frame @ (p - origin)
+    m = ff.norm()
+    fsum[idx] += ff
+    psum[idx] += ti.Vector([m * pf[0], m * pf[1], m * pf[2], m])
+
+
+@ti.func
+def add_bead_tactile(md: ti.template(), st: ti.template(), e, i, fi: ti.template(), f, p):
+    """Add bead i's force f on finger fi (world, N) at point p (m) this substep to the step sums."""
+    to_frame, origin = finger_frame(md, st, e, fi)
+    _add_sample(st.bf_sum, st.bf_psum, (e, i, fi), to_frame, origin, f, p)
+
+
+@ti.func
+def add_object_tactile(md: ti.template(), st: ti.template(), e):
+    """Add the object's grouped contact with each finger this substep (summed force, force-weighted
+    centroid of its clump spheres' points) to the step sums, and count the substep."""
+    if ti.static(md.has_object):
+        for fi in ti.static(range(2)):
+            fo = ti.Vector([0.0, 0.0, 0.0])
+            po = ti.Vector([0.0, 0.0, 0.0])
+            wsum = 0.0
+            for s in range(st.clump_count[e]):
+                f = st.cl_finger_force[e, s, fi]
+                fm = f.norm()
+                if fm > 0.0:
+                    fo += f
+                    po += fm * st.cl_finger_point[e, s, fi]
+                    wsum += fm
+            if wsum > 0.0:
+                to_frame, origin = finger_frame(md, st, e, fi)
+                _add_sample(st.obj_fsum, st.obj_psum, (e, fi), to_frame, origin, fo, po / wsum)
+    st.tac_substeps[e] += 1
+
+
+@ti.func
+def read_tactile_mean(md: ti.template(), st: ti.template(), e, fi: ti.template()):
+    """Finger fi's reading averaged over the substeps of the last step (``gripper.tactile_mean``), as
+    :func:`read_tactile` groups it: each touching body's mean force (zero over the substeps it did not
+    touch), their sum, the largest one with its force-weighted mean point, and how many touched."""
+    inv_n = 1.0 / ti.max(st.tac_substeps[e], 1)
+    net = ti.Vector([0.0, 0.0, 0.0])
+    best_f = ti.Vector([0.0, 0.0, 0.0])
+    best_p = ti.Vector([0.0, 0.0, 0.0, 0.0])
+    best2 = 0.0
+    count = 0
+    for i in range(md.n_beads):
+        f = st.bf_sum[e, i, fi]
+        pw = st.bf_psum[e, i, fi]
+        if pw[3] > 0.0:
+            net += f
+            count += 1
+            if f.dot(f) > best2:
+                best2 = f.dot(f)
+                best_f = f
+                best_p = pw
+    if ti.static(md.has_object):
+        f = st.obj_fsum[e, fi]
+        pw = st.obj_psum[e, fi]
+        if pw[3] > 0.0:
+            net += f
+            count += 1
+            if f.dot(f) > best2:
+                best2 = f.dot(f)
+                best_f = f
+                best_p = pw
+    st.tacm_net[e, fi] = net * inv_n
+    st.tacm_force[e, fi] = best_f * inv_n
+    point = ti.Vector([0.0, 0.0, 0.0])
+    if best_p[3] > 0.0:
+        point = ti.Vector([best_p[0], best_p[1], best_p[2]]) / best_p[3]
+    st.tacm_point[e, fi] = point
+    st.tacm_count[e, fi] = count

@@ -12,7 +12,7 @@ import taichi as ti
 from ..contact import clear_history, hertz_mindlin
 from .gripper import finger_contact, finger_near
 from .guards import flag_rebuild
-from .planes import plane_gap
+from .planes import wall_gap
 
 __all__ = ["quat_rotate", "quat_rotate_inv", "quat_mul", "update_clump_sphere", "clump_world", "clump_forces",
            "integrate_object"]
@@ -92,9 +92,9 @@ def clump_forces(md: ti.template(), st: ti.template(), e, s, par, record):
             max_delta = ti.max(max_delta, delta / r)
         else:
             clear_history(st.cl_shear, e, s, k)
-    for pl in ti.static(range(len(md.planes))):
-        normal, gap = plane_gap(md, pl, p)
-        if gap < rc:
+    for pl in ti.static(range(md.n_walls)):
+        normal, gap, on = wall_gap(md, st, e, pl, p)
+        if on != 0 and gap < rc:
             n = -normal
             delta = rc - gap
             v_rel = vp + rc * wo.cross(n)
@@ -111,7 +111,7 @@ def clump_forces(md: ti.template(), st: ti.template(), e, s, par, record):
             if finger_near(md, st, e, fi, p, rc):
                 f, t, point, delta = finger_contact(md, st, e, fi, p, vp, wo, rc, st.cl_finger_shear, s, md.law_of)
                 st.cl_finger_force[e, s, fi] = -f
-                if record:
+                if record or ti.static(md.tactile_mean):  # every substep for the step-mean reading
                     st.cl_finger_point[e, s, fi] = point
                 force += f
                 torque += t

@@ -116,6 +116,8 @@ def test_bad_gripper_commands(table):
         table.move_gripper(None, rotation=1.0, rotation_speed=1000.0)
     with pytest.raises(ConfigError, match="speed"):
         table.close_gripper(None, speed=25.0)
+    with pytest.raises(ConfigError, match="gripper.tactile_mean"):  # the step-mean reading is an option
+        table.tactile(mean=True)
 
 
 def test_busy_envs_step_alone_with_the_same_result():
