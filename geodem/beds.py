@@ -19,7 +19,7 @@ import numpy as np
 
 from .config import BedConfig, SceneConfig, config_hash, lattice_shape, with_defaults
 
-__all__ = ["PHYSICS_VERSION", "lattice_positions", "near_points", "bed_seed", "cache_dir", "BedBank"]
+__all__ = ["PHYSICS_VERSION", "lattice_positions", "bead_radii", "near_points", "bed_seed", "cache_dir", "BedBank"]
 
 # Bump whenever the contact law, the integrator or the bed construction changes (6: half contact
 # lists, which sum each bead's forces to a different round-off).
@@ -51,6 +51,24 @@ def lattice_positions(bed: BedConfig, rng: np.random.Generator, exclude=None) ->
             return pos[: bed.count]
         nz += 1
         rng = np.random.default_rng(rng.integers(2**63))  # a fresh stream for the taller lattice
+
+
+def bead_radii(bed: BedConfig, seed: int, index: int) -> np.ndarray:
+    """The bead radii (count,) in m of env/bed ``index`` of a run seeded with ``seed``: all
+    ``bead_radius_m`` for a monodisperse bed; with ``bed.sizes`` fixed radii in their number
+    fractions (counts rounded by largest remainder), in a random order, or uniform radii, drawn
+    from a stream of their own (the lattice's draws are not changed)."""
+    n = bed.count
+    if bed.sizes is None:
+        return np.full(n, bed.bead_radius_m)
+    sz = bed.sizes
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(index), 0x512E5]))
+    if sz.uniform:
+        return rng.uniform(sz.radii_m[0], sz.radii_m[1], size=n)
+    exact = np.asarray(sz.fractions, dtype=np.float64) * n
+    counts = np.floor(exact).astype(np.int64)
+    counts[np.argsort(-(exact - counts), kind="stable")[: n - counts.sum()]] += 1
+    return rng.permutation(np.repeat(np.asarray(sz.radii_m, dtype=np.float64), counts))
 
 
 def near_points(points: np.ndarray, centres: np.ndarray, distance: float) -> np.ndarray:

@@ -21,6 +21,7 @@ from .layout import EpisodeLayout
 __all__ = [
     "MaterialConfig",
     "CylinderWall",
+    "BeadSizes",
     "BedConfig",
     "PairConfig",
     "PairsConfig",
@@ -59,27 +60,40 @@ _KEY_IF_SET = {"key": "if_set"}
 @dataclass(frozen=True)
 class CylinderWall:
     """A vertical cylinder wall of infinite height about the axis (center_x_m, center_y_m), radius
-    ``radius_m``. ``inside``: beads are held inside it (a tube); otherwise kept out (a post). It has
-    the wall material; each env can remove it and put it back between steps
-    (:meth:`geodem.Scene.set_wall`), starting enabled if ``enabled``."""
+    ``radius_m``: a thin tube (beads inside are held in, beads outside kept out), or with ``solid`` a
+    solid post (beads kept out). It has the wall material; each env can remove it and put it back
+    between steps (:meth:`geodem.Scene.set_wall`), starting enabled if ``enabled``."""
 
     center_x_m: float = 0.16
     center_y_m: float = 0.16
     radius_m: float = 0.05
-    inside: bool = True
+    solid: bool = False
     enabled: bool = True
 
 
 @dataclass(frozen=True)
+class BeadSizes:
+    """Polydisperse beads: ``radii_m`` with number ``fractions`` (each bead gets one of the radii, in
+    those proportions), or, with ``uniform``, each bead's radius uniform in [radii_m[0], radii_m[1]].
+    A bead's mass and inertia follow from its radius and the bead density; every contact uses the
+    pair's effective radius and mass. Radii are drawn per env (seeded by sim.seed and the env)."""
+
+    radii_m: tuple[float, ...] = (0.005, 0.007)
+    fractions: tuple[float, ...] = (0.5, 0.5)  # by number; () with ``uniform``
+    uniform: bool = False
+
+
+@dataclass(frozen=True)
 class BedConfig:
-    """The granular bed: monodisperse beads in an open-top box with its floor at z = 0.
+    """The granular bed: beads in an open-top box with its floor at z = 0; monodisperse, or of
+    several sizes (``sizes``, whose largest radius may not exceed ``bead_radius_m``).
 
     The initial state is a lattice of pitch 2r + gap with uniform jitter, filled layer by layer
     (x fastest, then y, then z), centred in the box footprint, first layer at z = r + gap.
     ``lattice`` (nx, ny, nz) fixes the lattice; by default rows are as long as the box allows.
     """
 
-    bead_radius_m: float = 0.007
+    bead_radius_m: float = 0.007  # with ``sizes``, the largest radius allowed: it sets the lattice and the grid
     count: int = 4000
     container_x_m: float = 0.32
     container_y_m: float = 0.32
@@ -97,6 +111,8 @@ class BedConfig:
     cylinders: tuple[CylinderWall, ...] = field(default=(), metadata=_KEY_IF_SET)
     # beads may be fixed (Scene.set_fixed_beads): not integrated, no gravity, still pushing on the others
     fixed_beads: bool = field(default=False, metadata=_KEY_IF_SET)
+    # polydisperse beads (None: all of bead_radius_m)
+    sizes: BeadSizes | None = field(default=None, metadata=_KEY_IF_SET)
 
 
 @dataclass(frozen=True)
@@ -292,6 +308,8 @@ def _validate_bed(bed: BedConfig) -> None:
     _integer("bed.bank_size", bed.bank_size, 1, 4096)
     _positive("bed.settle_time_s", bed.settle_time_s)
     _check(isinstance(bed.fixed_beads, bool), "bed.fixed_beads", bed.fixed_beads, "True or False")
+    if bed.sizes is not None:
+        _validate_sizes(bed.sizes, r)
     _check(isinstance(bed.cylinders, tuple) and len(bed.cylinders) <= 16, "bed.cylinders", bed.cylinders,
            "a tuple of at most 16 CylinderWall")
     for k, cyl in enumerate(bed.cylinders):
@@ -299,9 +317,8 @@ def _validate_bed(bed: BedConfig) -> None:
         _check(isinstance(cyl, CylinderWall), name, cyl, "a CylinderWall")
         for fld in ("center_x_m", "center_y_m"):
             _check(_finite(getattr(cyl, fld)), f"{name}.{fld}", getattr(cyl, fld), "a finite number (m)")
-        _check(_finite(cyl.radius_m) and cyl.radius_m > (r if cyl.inside else 0.0), f"{name}.radius_m",
-               cyl.radius_m, f"> {'bead_radius_m = ' + format(r, 'g') if cyl.inside else '0'} m")
-        for fld in ("inside", "enabled"):
+        _check(_finite(cyl.radius_m) and cyl.radius_m > 0.0, f"{name}.radius_m", cyl.radius_m, "> 0 m")
+        for fld in ("solid", "enabled"):
             _check(isinstance(getattr(cyl, fld), bool), f"{name}.{fld}", getattr(cyl, fld), "True or False")
     if bed.lattice is not None:
         ok = len(bed.lattice) == 3 and all(isinstance(n, numbers.Integral) and n >= 1 for n in bed.lattice)
@@ -317,6 +334,31 @@ def _validate_bed(bed: BedConfig) -> None:
                f">= {span_y:g} m for a lattice row of {ny} beads")
         _check(nx * ny * nz >= bed.count, "bed.count", bed.count,
                f"<= {nx * ny * nz} (sites of lattice {nx}×{ny}×{nz})")
+
+
+def _validate_sizes(sz: "BeadSizes", r_max: float) -> None:
+    _check(isinstance(sz, BeadSizes), "bed.sizes", sz, "None or a BeadSizes")
+    ok = isinstance(sz.radii_m, tuple) and len(sz.radii_m) >= (2 if sz.uniform else 1) \
+        and all(_finite(v) and 0 < v <= r_max for v in sz.radii_m)
+    _check(ok, "bed.sizes.radii_m", sz.radii_m,
+           f"{'two radii (low, high)' if sz.uniform else 'one or more radii'} in (0, bed.bead_radius_m = {r_max:g}] m")
+    _check(isinstance(sz.uniform, bool), "bed.sizes.uniform", sz.uniform, "True or False")
+    if sz.uniform:
+        _check(len(sz.radii_m) == 2 and sz.radii_m[0] < sz.radii_m[1], "bed.sizes.radii_m", sz.radii_m,
+               "(low, high) with low < high when uniform")
+        _check(sz.fractions == (), "bed.sizes.fractions", sz.fractions, "() when uniform")
+    else:
+        ok = isinstance(sz.fractions, tuple) and len(sz.fractions) == len(sz.radii_m) \
+            and all(_finite(f) and f >= 0 for f in sz.fractions) and abs(sum(sz.fractions) - 1.0) < 1e-9
+        _check(ok, "bed.sizes.fractions", sz.fractions,
+               f"{len(sz.radii_m)} numbers >= 0 (one per radius) that sum to 1")
+
+
+def bead_radius_range(bed: BedConfig) -> tuple[float, float]:
+    """The smallest and largest bead radius of ``bed``, m."""
+    if bed.sizes is None:
+        return bed.bead_radius_m, bed.bead_radius_m
+    return min(bed.sizes.radii_m), max(bed.sizes.radii_m)
 
 
 def _validate_sim(sim: SimConfig) -> None:
@@ -408,9 +450,12 @@ def validate(cfg: SceneConfig) -> None:
     _validate_sim(cfg.sim)
     _validate_parts(cfg)
     _validate_layout(cfg.layout)
+    if cfg.bed.sizes is not None:  # the reference "full" lists are kept for equal beads only
+        _check(cfg.sim.contact_lists == "half", "sim.contact_lists", cfg.sim.contact_lists,
+               "'half' with polydisperse beads (bed.sizes)")
     if cfg.bed.count == 0:
         return  # no beads: the object's contact period sets the step (validate_object_step)
-    t_r = rayleigh_time_step(cfg.bed.bead_radius_m, cfg.bead)
+    t_r = rayleigh_time_step(bead_radius_range(cfg.bed)[0], cfg.bead)  # the smallest bead's
     limit = cfg.sim.dt_safety * t_r
     if cfg.sim.dt_s > limit:
         raise ConfigError(

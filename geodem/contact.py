@@ -20,7 +20,8 @@ import taichi as ti
 
 from .config import MaterialConfig
 
-__all__ = ["PairLaw", "pair_law", "hertz_mindlin", "hertz_mindlin_parts", "clear_history"]
+__all__ = ["PairLaw", "pair_law", "hertz_mindlin", "hertz_mindlin_parts", "hertz_mindlin_sized",
+           "hertz_mindlin_parts_sized", "clear_history"]
 
 
 @dataclass(frozen=True)
@@ -65,15 +66,30 @@ def hertz_mindlin(n, delta, v_rel, w_rel, shear, arm, dt: ti.template(), law: ti
 
 
 @ti.func
+def hertz_mindlin_sized(n, delta, v_rel, w_rel, shear, arm, dt: ti.template(), law: ti.template(), r_star, m_star):
+    """:func:`hertz_mindlin` for a pair whose effective radius ``r_star`` (m) and mass ``m_star`` (kg)
+    are known only at run time (polydisperse beads); ``law`` gives the rest."""
+    force, t_slide, t_roll, s = hertz_mindlin_parts_sized(n, delta, v_rel, w_rel, shear, arm, dt, law, r_star, m_star)
+    return force, t_slide - t_roll, s
+
+
+@ti.func
 def hertz_mindlin_parts(n, delta, v_rel, w_rel, shear, arm, dt: ti.template(), law: ti.template()):
     """:func:`hertz_mindlin` with the torque in its two parts: (force, tangential torque arm n × F_t,
     rolling torque τ_r, shear); the torque on i is their difference. Seen from the other body, an
     equal-arm pair has the same tangential torque and τ_r reversed, so its torque is their sum."""
-    sqrt_rd = ti.sqrt(law.r_star * delta)
+    return hertz_mindlin_parts_sized(n, delta, v_rel, w_rel, shear, arm, dt, law, law.r_star, law.m_star)
+
+
+@ti.func
+def hertz_mindlin_parts_sized(n, delta, v_rel, w_rel, shear, arm, dt: ti.template(), law: ti.template(), r_star,
+                              m_star):
+    """:func:`hertz_mindlin_parts` with the pair's effective radius (m) and mass (kg) given."""
+    sqrt_rd = ti.sqrt(r_star * delta)
     kn = (4.0 / 3.0) * law.e_star * sqrt_rd
     kt = 8.0 * law.g_star * sqrt_rd
-    gamma_n = law.damp * ti.sqrt(2.0 * law.e_star * sqrt_rd * law.m_star)
-    gamma_t = law.damp * ti.sqrt(kt * law.m_star)
+    gamma_n = law.damp * ti.sqrt(2.0 * law.e_star * sqrt_rd * m_star)
+    gamma_t = law.damp * ti.sqrt(kt * m_star)
     vn = v_rel.dot(n)
     fn = kn * delta + gamma_n * vn  # repulsive when positive
     vt = v_rel - vn * n
@@ -93,7 +109,7 @@ def hertz_mindlin_parts(n, delta, v_rel, w_rel, shear, arm, dt: ti.template(), l
     if ti.static(law.mu_roll > 0.0):
         wmag2 = w_rel.dot(w_rel)
         if wmag2 > 0.0:
-            tr = (law.mu_roll * kn * delta * law.r_star / ti.sqrt(wmag2)) * w_rel
+            tr = (law.mu_roll * kn * delta * r_star / ti.sqrt(wmag2)) * w_rel
             tr -= tr.dot(n) * n
     return force, torque, tr, s
 

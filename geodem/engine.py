@@ -461,6 +461,10 @@ class BeadEngine:
         if self.state.bed_object(bed) is not None:
             self.state.set_object_history(e, bed)
 
+    def set_radii(self, e: int, radii) -> None:
+        """Give env e's beads the radii (N,) m (polydisperse scenes); mass and inertia follow."""
+        self.state.write_radii(e, radii)
+
     def set_fixed(self, e: int, fixed) -> None:
         """Hold env e's beads marked in ``fixed`` (N,) in place (``bed.fixed_beads`` scenes)."""
         self.state.write_fixed(e, fixed)

@@ -62,6 +62,10 @@ class Model:
         self.dt = sim.dt_s  # substep, s
         self.gravity = ti.Vector(list(sim.gravity_m_s2))  # m/s²
         self.rotation = bool(sim.bead_rotation)
+        # polydisperse beads: each bead's radius and mass are State.rad, State.mass; ``radius`` is then
+        # the largest allowed (it sets the skin, the list cut-offs and the grid)
+        self.poly = bed.sizes is not None
+        self.density = mat.density_kg_m3  # kg/m³
         # Guards, skins and list cut-offs
         self.max_speed2 = sim.max_speed_m_s**2  # m²/s²
         self.max_overlap = sim.max_overlap_fraction * r  # m
@@ -115,10 +119,10 @@ class Model:
         self.law_of = pair_law(cfg.objects.material, g.material, r_star=rc * rf / (rc + rf), m_star=ref_object_mass,
                                coefficients=coefficients(pr.object_finger))
         self.planes = planes(cfg)  # (inward unit normal, offset m)
-        # vertical cylinder walls: (axis x m, axis y m, radius m, +1 beads inside / −1 outside); each
-        # env enables or removes each one at run time (State.cyl_on)
+        # vertical cylinder walls: (axis x m, axis y m, radius m, 1 solid post / 0 thin tube); each env
+        # enables or removes each one at run time (State.cyl_on)
         self.cylinder_configs = tuple(bed.cylinders)
-        self.cylinders = [(c.center_x_m, c.center_y_m, c.radius_m, 1.0 if c.inside else -1.0) for c in bed.cylinders]
+        self.cylinders = [(c.center_x_m, c.center_y_m, c.radius_m, 1.0 if c.solid else 0.0) for c in bed.cylinders]
         # wall-history slots per bead and clump sphere: the planes', then the cylinders'
         self.n_plane_walls = len(self.planes)
         self.n_walls = self.n_plane_walls + len(self.cylinders)

@@ -10,7 +10,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from .beds import BedBank, bed_seed, lattice_positions
+from .beds import BedBank, bead_radii, bed_seed, lattice_positions
 from .config import SceneConfig, finger_reach_m, validate, validate_object_step
 from .engine import BeadEngine
 from .errors import ConfigError, SimulationError
@@ -80,6 +80,7 @@ class Scene:
 
     @property
     def bead_mass_kg(self) -> float:
+        """Mass of a bead of ``bed.bead_radius_m``, kg (every bead's when monodisperse; see :meth:`bead_masses`)."""
         return self._engine.mass
 
     @property
@@ -198,6 +199,8 @@ class Scene:
         x = lattice_positions(cfg.bed, rng, exclude if blocked else None)
         zeros = np.zeros((self.num_beads, 3))
         self._engine.set_env(e, x, zeros, zeros)
+        if cfg.bed.sizes is not None:
+            self._engine.set_radii(e, bead_radii(cfg.bed, cfg.sim.seed, e))
 
     def _layout_clear(self, centres: np.ndarray, rc: float, layout, gap: float = 0.003) -> bool:
         """Whether clump spheres at ``centres`` clear the walls and (inserted) fingers of ``layout``."""
@@ -253,11 +256,15 @@ class Scene:
             self.object_names[e], self.substeps[e], self.bed_index[e] = (st["object_name"], st["substeps"],
                                                                          st["bed_index"])
 
-    def set_beads(self, env_ids, positions, velocities=None, angular_velocities=None) -> None:
-        """Place beads by hand: arrays (len(env_ids), N, 3) or (N, 3) for all listed envs, SI.
+    def set_beads(self, env_ids, positions, velocities=None, angular_velocities=None, radii=None) -> None:
+        """Place beads by hand: arrays (len(env_ids), N, 3) or (N, 3) for all listed envs, SI; with
+        polydisperse beads (``bed.sizes``) also their ``radii`` ((len(env_ids), N) or (N,) m, each in
+        (0, bed.bead_radius_m]; None keeps each env's radii).
 
         Contacts start with no tangential history. Non-finite values raise ConfigError.
         """
+        if radii is not None:
+            radii = self._check_radii(radii, len(self._env_ids(env_ids)))
         ids = self._env_ids(env_ids)
         shape = (len(ids), self.num_beads, 3)
         arrays = []
@@ -272,7 +279,32 @@ class Scene:
             arrays.append(a)
         for k, e in enumerate(ids):
             self._engine.set_env(int(e), arrays[0][k], arrays[1][k], arrays[2][k])
+            if radii is not None:
+                self._engine.set_radii(int(e), radii[k])
             self.substeps[e] = 0
+
+    def _check_radii(self, radii, n_ids: int) -> np.ndarray:
+        if self.config.bed.sizes is None:
+            raise ConfigError("radii: this scene's beads are all of bed.bead_radius_m; set bed.sizes for beads "
+                              "of their own sizes")
+        a = np.asarray(radii, dtype=np.float64)
+        if a.shape not in ((self.num_beads,), (n_ids, self.num_beads)):
+            raise ConfigError(f"radii must have shape {(self.num_beads,)} or {(n_ids, self.num_beads)}")
+        r_max = self.config.bed.bead_radius_m
+        if not (np.isfinite(a).all() and (a > 0).all() and (a <= r_max).all()):
+            raise ConfigError(f"radii are out of range: allowed finite numbers in (0, bed.bead_radius_m = {r_max:g}] m")
+        return np.broadcast_to(a, (n_ids, self.num_beads))
+
+    def bead_radii(self) -> np.ndarray:
+        """Bead radii, (num_envs, N) float32, m."""
+        if self.config.bed.sizes is None:
+            return np.full((self.num_envs, self.num_beads), self.config.bed.bead_radius_m, dtype=np.float32)
+        return self._engine.state.rad.to_numpy()[:, : self.num_beads]
+
+    def bead_masses(self) -> np.ndarray:
+        """Bead masses, (num_envs, N) float64, kg (ρ 4/3 π r³)."""
+        r = self.bead_radii().astype(np.float64)
+        return self.config.bead.density_kg_m3 * 4.0 / 3.0 * np.pi * r**3
 
     def set_fixed_beads(self, env_ids, fixed) -> None:
         """Hold beads in place (a scene with ``bed.fixed_beads``): ``fixed`` (N,) or (len(env_ids), N)
@@ -386,6 +418,10 @@ class Scene:
         st = self._engine.state.beads()
         v = st["v"].astype(np.float64)
         w = st["w"].astype(np.float64)
+        if self.config.bed.sizes is not None:
+            m = self.bead_masses()
+            inertia = 0.4 * m * self.bead_radii().astype(np.float64) ** 2
+            return 0.5 * (m * (v**2).sum(axis=2)).sum(axis=1) + 0.5 * (inertia * (w**2).sum(axis=2)).sum(axis=1)
         return 0.5 * self._engine.mass * (v**2).sum(axis=(1, 2)) + 0.5 * self._engine.inertia * (w**2).sum(axis=(1, 2))
 
     def neighbor_pairs(self, env: int = 0) -> set[tuple[int, int]]:

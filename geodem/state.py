@@ -49,6 +49,11 @@ class State:
                                            (E, 1)))
         if md.has_fixed:  # beads held in place (1): not integrated, at rest
             self.fixed = ti.field(ti.i32, shape=(E, N))
+        if md.poly:  # each bead's radius (m) and mass (kg)
+            self.rad = ti.field(ti.f32, shape=(E, N))
+            self.mass = ti.field(ti.f32, shape=(E, N))
+            self.rad.fill(md.radius)
+            self.mass.fill(md.mass)
         if md.half_lists:
             # each pair's result in both beads' rows (see kernels/dynamics.py), slot for slot with
             # the lists: force on the row's bead and overlap (−1 when apart), N and m; torque on it, N m
@@ -214,6 +219,8 @@ class State:
         self._write_history(e, np.ascontiguousarray(history["nbr_count"], dtype=np.int32),
                             np.ascontiguousarray(history["nbr"], dtype=np.int32), _f32(history["shear"]),
                             _f32(history["wall_shear"]), _f32(history["x_ref"]))
+        if self.model.poly and "radius" in history:
+            self.write_radii(e, history["radius"])
         if self.model.has_fixed:
             self.write_fixed(e, history.get("fixed", np.zeros(self.model.n_beads, np.int32)))
         if self.model.cylinders and "cyl_on" in history:
@@ -234,6 +241,15 @@ class State:
         col[e] = a
         self.fixed.from_numpy(col)
 
+    def write_radii(self, e: int, radii) -> None:
+        """Set env e's bead radii (N,) m (polydisperse scenes); each mass is ρ 4/3 π r³."""
+        r = np.asarray(radii, dtype=np.float64)
+        for name, val in (("rad", r), ("mass", self.model.density * 4.0 / 3.0 * math.pi * r**3)):
+            f = getattr(self, name)
+            a = f.to_numpy()
+            a[e, : self.model.n_beads] = val
+            f.from_numpy(a)
+
     def write_walls(self, e: int, on) -> None:
         """Which cylinder walls env e has: ``on`` (C,) bool or 0/1."""
         a = self.cyl_on.to_numpy()
@@ -241,9 +257,13 @@ class State:
         self.cyl_on.from_numpy(a)
 
     def beads(self) -> dict[str, np.ndarray]:
-        """Current x (m), v (m/s), w (rad/s) as (E, N, 3) float32 arrays."""
+        """Current x (m), v (m/s), w (rad/s) as (E, N, 3) float32 arrays; with polydisperse beads also
+        their radius (E, N) m."""
         n = self.model.n_beads
-        return {name: getattr(self, name).to_numpy()[self.cur, :, :n] for name in ("x", "v", "w")}
+        out = {name: getattr(self, name).to_numpy()[self.cur, :, :n] for name in ("x", "v", "w")}
+        if self.model.poly:
+            out["radius"] = self.rad.to_numpy()[:, :n]
+        return out
 
     def history(self) -> dict[str, np.ndarray]:
         """Contact lists and tangential history of every env (restorable with :meth:`write_history`):
@@ -478,7 +498,7 @@ class State:
         "obj_x_ref", "obj_q_ref", "obj_rmax", "cl_pos", "cl_vel", "cl_finger_force", "cl_finger_point",
         "gr_pos", "gr_yaw", "gr_axes", "gr_open", "gr_vel", "gr_yaw_rate", "gr_open_rate", "gr_steps_left",
         "gr_closing", "gr_object_force", "gr_fc_ref", "bead_finger_shear", "bf_force", "bf_point",
-        "tac_net", "tac_force", "tac_point", "tac_count", "fixed", "cyl_on",
+        "tac_net", "tac_force", "tac_point", "tac_count", "fixed", "cyl_on", "rad", "mass",
         "bf_sum", "bf_psum", "obj_fsum", "obj_psum", "tac_substeps", "tacm_net", "tacm_force", "tacm_point",
         "tacm_count",
     )

@@ -14,8 +14,8 @@ v ← v + (F/m + g) dt, ω ← ω + τ/I dt, x ← x + v dt.
 
 import taichi as ti
 
-from ..contact import clear_history, hertz_mindlin, hertz_mindlin_parts
-from .gripper import BEAD_PUSH_SCALE, add_bead_tactile, finger_contact, finger_near
+from ..contact import clear_history, hertz_mindlin, hertz_mindlin_parts, hertz_mindlin_parts_sized, hertz_mindlin_sized
+from .gripper import BEAD_PUSH_SCALE, add_bead_tactile, finger_contact_sized, finger_near
 from .guards import flag_rebuild, report_guard
 from .planes import wall_gap
 from .rigid import clump_forces, clump_world
@@ -33,6 +33,14 @@ def pair_forces(md: ti.template(), st: ti.template(), e, i, par):
     apart) and the torque on i in ``pair_t``; j's slot for i (``mirror``) gets the force on j (the
     same, negated, so exactly what j would compute), the overlap and the torque on j (the rolling
     part reversed); the pair's tangential history stays in i's slot. Each slot has one writer."""
+    if ti.static(md.poly):
+        _pair_forces_sized(md, st, e, i, par)
+    else:
+        _pair_forces_equal(md, st, e, i, par)
+
+
+@ti.func
+def _pair_forces_equal(md: ti.template(), st: ti.template(), e, i, par):
     r = md.radius
     xi = st.x[par, e, i]
     vi = st.v[par, e, i]
@@ -65,14 +73,58 @@ def pair_forces(md: ti.template(), st: ti.template(), e, i, par):
 
 
 @ti.func
+def _pair_forces_sized(md: ti.template(), st: ti.template(), e, i, par):
+    """:func:`pair_forces` for beads of their own sizes: each pair's reach, overlap, lever arms and
+    effective radius and mass are the two beads'; the tangential torque scales with each bead's arm."""
+    ri = st.rad[e, i]
+    mi = st.mass[e, i]
+    xi = st.x[par, e, i]
+    vi = st.v[par, e, i]
+    wi = st.w[par, e, i]
+    for k in range(st.nbr_count[e, i]):
+        j = st.nbr[e, i, k]
+        if j > i:
+            m = st.mirror[e, i, k]
+            rj = st.rad[e, j]
+            d = st.x[par, e, j] - xi
+            d2 = d.dot(d)
+            if d2 < (ri + rj) * (ri + rj):
+                dist = ti.sqrt(d2)
+                n = d / dist
+                delta = ri + rj - dist
+                wj = st.w[par, e, j]
+                mj = st.mass[e, j]
+                v_rel = vi - st.v[par, e, j] + (ri * wi + rj * wj).cross(n)
+                f, nxf, t_roll, s = hertz_mindlin_parts_sized(n, delta, v_rel, wi - wj, st.shear[e, i, k], 1.0, md.dt,
+                                                              md.law_bb, ri * rj / (ri + rj), mi * mj / (mi + mj))
+                st.shear[e, i, k] = s
+                st.pair_f[e, i, k] = ti.Vector([f[0], f[1], f[2], delta])
+                st.pair_t[e, i, k] = ri * nxf - t_roll
+                if m < md.max_nbr:
+                    st.pair_f[e, j, m] = ti.Vector([-f[0], -f[1], -f[2], delta])
+                    st.pair_t[e, j, m] = rj * nxf + t_roll
+            else:
+                st.pair_f[e, i, k] = ti.Vector([0.0, 0.0, 0.0, -1.0])
+                if m < md.max_nbr:
+                    st.pair_f[e, j, m] = ti.Vector([0.0, 0.0, 0.0, -1.0])
+                clear_history(st.shear, e, i, k)
+
+
+@ti.func
 def advance_bead(md: ti.template(), st: ti.template(), gd: ti.template(), e, i, par, record):
     """Sum the contact forces on bead i of env e at buffer ``par`` and integrate it into ``1 - par``.
     With ``record`` (the last substep of a step) its finger contacts are kept for the tactile readout."""
     r = md.radius
+    mi = md.mass
+    if ti.static(md.poly):  # this bead's own size (full lists need equal beads: config.validate)
+        r = st.rad[e, i]
+        mi = st.mass[e, i]
     xi = st.x[par, e, i]
     vi = st.v[par, e, i]
     wi = st.w[par, e, i]
     force = md.mass * md.gravity
+    if ti.static(md.poly):
+        force = mi * md.gravity
     torque = ti.Vector([0.0, 0.0, 0.0])
     max_delta = 0.0
     for k in range(st.nbr_count[e, i]):
@@ -100,18 +152,31 @@ def advance_bead(md: ti.template(), st: ti.template(), gd: ti.template(), e, i, 
                 max_delta = ti.max(max_delta, delta)
             else:
                 clear_history(st.shear, e, i, k)
+    # the effective radius and mass of this bead's contacts with a clump sphere, a wall and a finger
+    reach2_bc = md.contact2_bc
+    rs_bo = md.law_bo.r_star
+    rs_bw = md.law_bw.r_star
+    rs_bf = md.law_bf.r_star
+    ms = md.law_bw.m_star  # the bead's mass: the other bodies are walls, or far heavier (docs: model.py)
+    if ti.static(md.poly):
+        reach2_bc = (r + md.clump_radius) * (r + md.clump_radius)
+        rs_bo = r * md.clump_radius / (r + md.clump_radius)
+        rs_bw = r
+        rs_bf = r * md.finger_radius / (r + md.finger_radius)
+        ms = mi
     if ti.static(md.has_object):
         for k in range(st.bc_count[e, i]):
             pc, vp, _ = clump_world(st, e, st.bc_nbr[e, i, k], par)
             d = pc - xi
             d2 = d.dot(d)
-            if d2 < md.contact2_bc:
+            if d2 < reach2_bc:
                 dist = ti.sqrt(d2)
                 n = d / dist
                 delta = r + md.clump_radius - dist
                 wo = st.obj_w[par, e]
                 v_rel = vi - vp + (md.clump_radius * wo + r * wi).cross(n)
-                f, t, s = hertz_mindlin(n, delta, v_rel, wi - wo, st.bc_shear[e, i, k], r, md.dt, md.law_bo)
+                f, t, s = hertz_mindlin_sized(n, delta, v_rel, wi - wo, st.bc_shear[e, i, k], r, md.dt, md.law_bo,
+                                              rs_bo, ms)
                 st.bc_shear[e, i, k] = s
                 force += f
                 torque += t
@@ -124,7 +189,7 @@ def advance_bead(md: ti.template(), st: ti.template(), gd: ti.template(), e, i, 
             n = -normal
             delta = r - gap
             v_rel = vi + r * wi.cross(n)
-            f, t, s = hertz_mindlin(n, delta, v_rel, wi, st.wall_shear[e, i, p], r, md.dt, md.law_bw)
+            f, t, s = hertz_mindlin_sized(n, delta, v_rel, wi, st.wall_shear[e, i, p], r, md.dt, md.law_bw, rs_bw, ms)
             st.wall_shear[e, i, p] = s
             force += f
             torque += t
@@ -134,7 +199,8 @@ def advance_bead(md: ti.template(), st: ti.template(), gd: ti.template(), e, i, 
     if ti.static(md.has_gripper):
         for fi in ti.static(range(2)):
             if record or finger_near(md, st, e, fi, xi, r):  # a recording substep also clears old readings
-                f, t, point, delta = finger_contact(md, st, e, fi, xi, vi, wi, r, st.bead_finger_shear, i, md.law_bf)
+                f, t, point, delta = finger_contact_sized(md, st, e, fi, xi, vi, wi, r, st.bead_finger_shear, i,
+                                                          md.law_bf, rs_bf, ms)
                 if delta > 0.0:
                     # the largest bead force on this finger, and the beads' total push outwards along
                     # the closing axis (a max and an integer sum are order-independent: bit-identical
@@ -159,6 +225,10 @@ def advance_bead(md: ti.template(), st: ti.template(), gd: ti.template(), e, i, 
     w_new = ti.Vector([0.0, 0.0, 0.0])
     if ti.static(md.rotation):
         w_new = wi + torque * (md.dt / md.inertia)
+    if ti.static(md.poly):
+        v_new = vi + force * (md.dt / mi)
+        if ti.static(md.rotation):
+            w_new = wi + torque * (md.dt / (0.4 * mi * r * r))
     x_new = xi + v_new * md.dt
     if ti.static(md.has_fixed):
         if st.fixed[e, i] != 0:  # a fixed bead stays where it is, at rest (its contacts still push the others)
@@ -171,7 +241,10 @@ def advance_bead(md: ti.template(), st: ti.template(), gd: ti.template(), e, i, 
     speed2 = v_new.dot(v_new)
     if not (speed2 <= md.max_speed2):  # also catches NaN
         report_guard(md, gd, ERR_SPEED, e, i, ti.sqrt(speed2))
-    if max_delta > md.max_overlap:
+    max_overlap = md.max_overlap
+    if ti.static(md.poly):
+        max_overlap = md.max_overlap_fraction * r
+    if max_delta > max_overlap:
         report_guard(md, gd, ERR_OVERLAP, e, i, max_delta)
     moved = x_new - st.x_ref[e, i]
     if moved.dot(moved) > md.half_skin2:

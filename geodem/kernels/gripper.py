@@ -9,12 +9,12 @@ the finger axis towards the tip, x along the closing axis towards the other fing
 
 import taichi as ti
 
-from ..contact import clear_history, hertz_mindlin
+from ..contact import clear_history, hertz_mindlin_sized
 from .guards import flag_rebuild
 
 __all__ = ["BEAD_PUSH_SCALE", "finger_axes", "set_axes", "finger_centre", "finger_segment", "finger_near",
-           "finger_contact", "update_gripper", "finger_frame", "read_tactile", "add_bead_tactile", "add_object_tactile",
-           "read_tactile_mean"]
+           "finger_contact", "finger_contact_sized", "update_gripper", "finger_frame", "read_tactile",
+           "add_bead_tactile", "add_object_tactile", "read_tactile_mean"]
 
 BEAD_PUSH_SCALE = 1.0e4  # fixed-point units per N of the beads' summed push on a finger (0.1 mN)
 
@@ -73,6 +73,13 @@ def finger_contact(md: ti.template(), st: ti.template(), e, fi: ti.template(), p
     Updates the history ``shear[e, idx, fi]``. Returns (force on the sphere, torque on it about its
     centre, contact point on the finger surface, overlap); zeros when apart.
     """
+    return finger_contact_sized(md, st, e, fi, p, vp, wp, radius, shear, idx, law, law.r_star, law.m_star)
+
+
+@ti.func
+def finger_contact_sized(md: ti.template(), st: ti.template(), e, fi: ti.template(), p, vp, wp, radius,
+                         shear: ti.template(), idx, law: ti.template(), r_star, m_star):
+    """:func:`finger_contact` with the pair's effective radius (m) and mass (kg) given (a bead of its own size)."""
     lower, upper, sign = finger_segment(md, st, e, fi)
     t = ti.min(ti.max((p[2] - lower[2]) / (upper[2] - lower[2]), 0.0), 1.0)
     axis_pt = lower + t * (upper - lower)
@@ -89,7 +96,8 @@ def finger_contact(md: ti.template(), st: ti.template(), e, fi: ti.template(), p
         w_g = ti.Vector([0.0, 0.0, st.gr_yaw_rate[e]])
         v_finger = st.gr_vel[e] + w_g.cross(point - st.gr_pos[e]) + sign * 0.5 * st.gr_open_rate[e] * ey
         v_rel = vp + radius * wp.cross(n) - v_finger
-        force, torque, s = hertz_mindlin(n, delta, v_rel, wp - w_g, shear[e, idx, fi], radius, md.dt, law)
+        force, torque, s = hertz_mindlin_sized(n, delta, v_rel, wp - w_g, shear[e, idx, fi], radius, md.dt, law,
+                                               r_star, m_star)
         shear[e, idx, fi] = s
     else:
         clear_history(shear, e, idx, fi)

@@ -15,16 +15,20 @@ def plane_gap(md: ti.template(), pl: ti.template(), p):
 
 @ti.func
 def cylinder_gap(md: ti.template(), c: ti.template(), p):
-    """Inward unit normal of cylinder wall ``c`` at point p (towards the axis for a tube, away from it
-    for a post; horizontal) and p's signed distance from the wall (m, positive on the beads' side)."""
-    radius = md.cylinders[c][2]
-    side = md.cylinders[c][3]
+    """Unit normal of cylinder wall ``c`` towards point p (horizontal: away from a solid post's axis;
+    for a thin tube towards p's side, inside or out) and p's distance from the wall (m; for a post,
+    negative inside it)."""
     rho = ti.Vector([p[0] - md.cylinders[c][0], p[1] - md.cylinders[c][1], 0.0])
     dist = rho.norm()
     normal = ti.Vector([1.0, 0.0, 0.0])
     if dist > 0.0:
-        normal = -side * rho / dist
-    return normal, side * (radius - dist)
+        normal = rho / dist
+    gap = dist - md.cylinders[c][2]
+    if ti.static(md.cylinders[c][3] == 0.0):  # a thin tube: a bead inside is pushed towards the axis
+        if gap < 0.0:
+            normal = -normal
+            gap = -gap
+    return normal, gap
 
 
 @ti.func

@@ -9,7 +9,7 @@ momentum to round-off; the orientation advances by the exact rotation exp(½ ω 
 
 import taichi as ti
 
-from ..contact import clear_history, hertz_mindlin
+from ..contact import clear_history, hertz_mindlin, hertz_mindlin_sized
 from .gripper import finger_contact, finger_near
 from .guards import flag_rebuild
 from .planes import wall_gap
@@ -78,14 +78,23 @@ def clump_forces(md: ti.template(), st: ti.template(), e, s, par, record):
         j = st.cl_nbr[e, s, k]
         d = st.x[par, e, j] - p
         d2 = d.dot(d)
-        if d2 < md.contact2_bc:
+        reach2 = md.contact2_bc
+        rs = md.law_bo.r_star
+        ms = md.law_bo.m_star
+        if ti.static(md.poly):  # bead j's own size
+            r = st.rad[e, j]
+            reach2 = (r + rc) * (r + rc)
+            rs = r * rc / (r + rc)
+            ms = st.mass[e, j]
+        if d2 < reach2:
             dist = ti.sqrt(d2)
             n = d / dist
             delta = r + rc - dist
             wj = st.w[par, e, j]
             # same expression as the bead's side, so that the pair is exactly antisymmetric
             v_rel = vp - st.v[par, e, j] + (rc * wo + r * wj).cross(n)
-            f, t, sh = hertz_mindlin(n, delta, v_rel, wo - wj, st.cl_shear[e, s, k], rc, md.dt, md.law_bo)
+            f, t, sh = hertz_mindlin_sized(n, delta, v_rel, wo - wj, st.cl_shear[e, s, k], rc, md.dt, md.law_bo, rs,
+                                           ms)
             st.cl_shear[e, s, k] = sh
             force += f
             torque += t

@@ -4,7 +4,7 @@ pressed on a fixed bead at the bead–bead overlap, the fixed bead never moving;
 keeps every other contact's history, and a bed saved with :meth:`Scene.bed_state` runs on exactly.
 
 One scene, gravity along +x (so that "down" is horizontal, onto the cylinders' sides), no planes:
-- a tube (inside) of radius 40 mm and a post (outside) of radius 10 mm about the same axis;
+- a thin tube of radius 40 mm and a solid post of radius 10 mm about the same axis;
 - env 0: bead 0 against the tube (the post removed), beads 1–2 fixed out of the way;
 - env 1: bead 0 resting on fixed bead 1 on the axis (the post removed);
 - env 2: bead 0 against the post;
@@ -31,8 +31,7 @@ def _config(num_envs=6):
     return geodem.SceneConfig(
         bed=geodem.BedConfig(count=3, container_x_m=0.1, container_y_m=0.1, container_height_m=0.1, floor=False,
                              walls=False, fixed_beads=True,
-                             cylinders=(CylinderWall(C, C, R_TUBE, inside=True),
-                                        CylinderWall(C, C, R_POST, inside=False))),
+                             cylinders=(CylinderWall(C, C, R_TUBE), CylinderWall(C, C, R_POST, solid=True))),
         sim=geodem.SimConfig(num_envs=num_envs, gravity_m_s2=(G, 0.0, 0.0)),
     )
 
@@ -115,11 +114,15 @@ def test_removing_a_wall_keeps_every_other_contacts_history(scene):
     scene.step(2000, env_ids=[3])
     rho = np.hypot(scene.bead_positions()[3, :, 0] - C, scene.bead_positions()[3, :, 1] - C)
     assert rho.max() > R_TUBE + 0.01  # without its tube the stack falls through where the wall was
+    scene.set_wall(0, True, [3])  # the tube back: the beads that fell out stay out
+    scene.step(500, env_ids=[3])
+    rho = np.hypot(scene.bead_positions()[3, :, 0] - C, scene.bead_positions()[3, :, 1] - C)
+    assert (rho > R_TUBE + R - 1e-4).any() and not ((rho > R_TUBE - R) & (rho < R_TUBE + R - 1e-4)).any()
 
 
 def test_bad_wall_and_fixed_input_names_the_field():
     with pytest.raises(ConfigError, match=r"bed.cylinders\[0\].radius_m"):
-        geodem.Scene(geodem.SceneConfig(bed=geodem.BedConfig(count=10, cylinders=(CylinderWall(radius_m=0.005),))))
+        geodem.config.validate(geodem.SceneConfig(bed=geodem.BedConfig(cylinders=(CylinderWall(radius_m=-0.01),))))
     with pytest.raises(ConfigError, match="bed.fixed_beads"):
         geodem.config.validate(geodem.SceneConfig(bed=geodem.BedConfig(fixed_beads=1)))
 
