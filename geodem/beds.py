@@ -3,9 +3,11 @@
 A bank holds ``bed.bank_size`` settled beds for one configuration as one ``.npz`` under
 ``$GEODEM_CACHE/beds`` (default ``~/.cache/geodem/beds``). Its file name is a hash of the bead and
 wall materials, the bed, the physics settings of the simulation, the seed and
-:data:`PHYSICS_VERSION`, so a change to any of them (or to the physics code, which bumps the
-version) never restores a stale bed. Each banked bed keeps its contact lists and tangential history,
-so a restored bed is exactly the settled state, not a re-settling one.
+:data:`PHYSICS_VERSION` (with objects also the objects, the gripper's geometry, the pairs and the
+layout, and for each user object the hash of its mesh and mass), so a change to any of them (or to
+the physics code, which bumps the version) never restores a stale bed. Each banked bed keeps its
+contact lists and tangential history, so a restored bed is exactly the settled state, not a
+re-settling one.
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ import numpy as np
 
 from .config import BedConfig, SceneConfig, config_hash, lattice_shape, with_defaults
 
-__all__ = ["PHYSICS_VERSION", "lattice_positions", "near_points", "bed_seed", "cache_dir", "BedBank"]
+__all__ = ["PHYSICS_VERSION", "lattice_positions", "near_points", "bed_seed", "cache_dir", "BedBank",
+           "user_shape_hashes"]
 
 # Bump whenever the contact law, the integrator or the bed construction changes (6: half contact
 # lists, which sum each bead's forces to a different round-off).
@@ -86,7 +89,18 @@ def _bank_key(cfg: SceneConfig) -> str:
     parts = [cfg.bead, cfg.wall, replace(cfg.bed, initial="lattice"), physics, sim.seed, PHYSICS_VERSION]
     if cfg.objects.shapes or cfg.gripper.enabled:
         parts += [cfg.objects, with_defaults(cfg.gripper, _GRIPPER_MOTION_FIELDS), cfg.pairs, cfg.layout]
+    user = user_shape_hashes(cfg.objects.shapes)
+    if user:  # only with user objects, so that the keys of built-in scenes stay as they were
+        parts.append({"user_shapes": user})
     return config_hash(*parts)
+
+
+def user_shape_hashes(names) -> dict[str, str]:
+    """name -> :func:`geodem.shapes.shape_hash` (geometry and mass) of the registered (user) objects
+    among ``names``; built-in objects are left out (their name fixes their mesh)."""
+    from . import shapes
+
+    return {n: shapes.shape_hash(shapes.get(n)) for n in names if not shapes.is_builtin(n)}
 
 
 class BedBank:

@@ -120,7 +120,12 @@ class PairsConfig:
 class ObjectConfig:
     """The rigid object of each env: one of ``shapes`` (names from :mod:`geodem.shapes`), chosen per
     env when it is placed, as a clump of spheres of radius ``sphere_radius_m`` about ``spacing_m``
-    apart. An empty ``shapes`` means no object."""
+    apart. An empty ``shapes`` means no object.
+
+    ``shapes`` holds built-in names, names given to :func:`geodem.shapes.register`, or
+    :class:`geodem.shapes.RigidShape` objects: each of those is registered under its ``.name`` when
+    the config is made and stored as that name, so the config stays plain names (hashable, and
+    keyed like any other)."""
 
     shapes: tuple[str, ...] = ()
     sphere_radius_m: float = 0.005  # surface bumps ≈ 0.7 mm; a 7 mm bead cannot slip between spheres
@@ -128,6 +133,14 @@ class ObjectConfig:
     material: MaterialConfig = field(default_factory=MaterialConfig)  # E and ν of the object's surface
     max_neighbors: int = 16  # bead list slots per clump sphere
     bead_slots: int = 48  # list slots per bead for nearby clump spheres (a list of their own)
+
+    def __post_init__(self):
+        from .shapes import RigidShape, register
+
+        if isinstance(self.shapes, (list, tuple)) and any(isinstance(s, RigidShape) for s in self.shapes):
+            names = tuple(register(s.name, s, field="objects.shapes").name if isinstance(s, RigidShape) else s
+                          for s in self.shapes)
+            object.__setattr__(self, "shapes", names)
 
 
 @dataclass(frozen=True)
@@ -313,7 +326,8 @@ def _validate_parts(cfg: SceneConfig) -> None:
         from . import shapes as _shapes
 
         for name in ob.shapes:
-            _check(name in _shapes.ALL_OBJECTS, "objects.shapes", name, f"names from {', '.join(_shapes.ALL_OBJECTS)}")
+            _check(isinstance(name, str) and name in _shapes.names(), "objects.shapes", name,
+                   f"object names: {_shapes.allowed_names()}")
     _positive("objects.sphere_radius_m", ob.sphere_radius_m)
     _positive("objects.spacing_m", ob.spacing_m)
     _check(ob.spacing_m <= 2.0 * ob.sphere_radius_m, "objects.spacing_m", ob.spacing_m,

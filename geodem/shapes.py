@@ -18,6 +18,13 @@ Objects (the paper's; sizes and masses fixed)
     chocolate_box, coconut_water_can (shapes approximated, see the ``_build_*`` functions);
     :func:`get` builds one by name (cached), :func:`from_mesh` takes a user mesh.
 
+User objects
+    :func:`register` puts a user shape (e.g. from :func:`from_mesh`) under a name of its own, and
+    that name then works wherever a built-in one does (:func:`get`, ``ObjectConfig.shapes``, the
+    scene, its layouts and bed bank, the task). :func:`shape_hash` fingerprints a shape's geometry
+    and mass: caches keyed by object names (the bed bank) add it for registered objects, so two
+    meshes of one name never share an entry; built-in objects' keys do not change.
+
 Quaternions
     (w, x, y, z), unit, Hamilton product; ``quat_to_matrix(q) @ v_body`` gives world coordinates
     (an active rotation from the body frame to the world). Helpers return w >= 0.
@@ -30,6 +37,7 @@ spatial-index package (rtree, embree) is needed; they are fast for meshes of a f
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 import os
 import warnings
@@ -47,6 +55,13 @@ __all__ = [
     "UNSEEN_OBJECTS",
     "ALL_OBJECTS",
     "get",
+    "names",
+    "allowed_names",
+    "register",
+    "unregister",
+    "registered",
+    "is_builtin",
+    "shape_hash",
     "from_mesh",
     "resting_orientation",
     "largest_face_orientation",
@@ -687,10 +702,93 @@ def _get_cached(name: str) -> RigidShape:
 
 
 def get(name: str) -> RigidShape:
-    """The named object (one of :data:`ALL_OBJECTS`), built once and cached."""
-    if not isinstance(name, str) or name not in SPEC:
-        raise ConfigError(f"object = {name!r} is out of range: allowed one of {', '.join(ALL_OBJECTS)}")
-    return _get_cached(name)
+    """The named object: one of :data:`ALL_OBJECTS` (built once and cached) or a :func:`register`-ed one."""
+    if isinstance(name, str):
+        if name in SPEC:
+            return _get_cached(name)
+        if name in _REGISTRY:
+            return _REGISTRY[name]
+    raise ConfigError(f"object = {name!r} is out of range: allowed {allowed_names()}")
+
+
+# ----------------------------------------------------------------------------------------------
+# The registry of user objects
+# ----------------------------------------------------------------------------------------------
+
+_REGISTRY: dict[str, RigidShape] = {}  # name -> shape, in registration order (this process only)
+_HASH_GRID_M = 1e-9  # vertices are hashed on a 1 nm grid (far below the engine's float32 resolution)
+
+
+def names() -> tuple[str, ...]:
+    """Every name :func:`get` accepts: :data:`ALL_OBJECTS`, then the registered ones in order."""
+    return ALL_OBJECTS + tuple(_REGISTRY)
+
+
+def registered() -> tuple[str, ...]:
+    """The names of the registered (user) objects, in registration order."""
+    return tuple(_REGISTRY)
+
+
+def is_builtin(name) -> bool:
+    """Whether ``name`` is one of the 13 built-in objects (:data:`ALL_OBJECTS`)."""
+    return isinstance(name, str) and name in SPEC
+
+
+def allowed_names() -> str:
+    """The accepted object names as error messages list them."""
+    extra = f"; registered: {', '.join(_REGISTRY)}" if _REGISTRY else " (or a name given to geodem.shapes.register)"
+    return f"one of {', '.join(ALL_OBJECTS)}{extra}"
+
+
+def shape_hash(shape: RigidShape) -> str:
+    """16 hex digits of SHA-256 over a shape's body-frame geometry (vertices on a 1 nm grid, faces)
+    and its mass (12 significant digits): equal for the same mesh and mass, different for another
+    mesh or mass. The name is not part of it."""
+    if not isinstance(shape, RigidShape):
+        raise ConfigError(f"shape = {type(shape).__name__} is out of range: allowed a geodem.shapes.RigidShape")
+    verts = np.round(np.asarray(shape.mesh.vertices, dtype=np.float64) / _HASH_GRID_M).astype("<i8")
+    faces = np.asarray(shape.mesh.faces).astype("<i8")
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(verts).tobytes())
+    h.update(np.ascontiguousarray(faces).tobytes())
+    h.update(f"{float(shape.mass_kg):.12g}".encode())
+    return h.hexdigest()[:16]
+
+
+def register(name: str, shape: RigidShape, field: str = "name") -> RigidShape:
+    """Make ``shape`` (a :class:`RigidShape`, e.g. from :func:`from_mesh`) the object ``name`` in this
+    process; returns the registered shape (named ``name``: a renamed copy sharing the mesh if
+    ``shape.name`` differs). Registering the same geometry and mass again under a name is a no-op
+    (the first registration is kept). A built-in name, a name already registered with another
+    mesh or mass, or a bad name raise :class:`ConfigError` naming ``field``."""
+    if not isinstance(name, str) or not name.strip() or name != name.strip() or "," in name:
+        raise ConfigError(f"{field} = {name!r} is out of range: allowed a non-empty name without commas or "
+                          "surrounding spaces")
+    if not isinstance(shape, RigidShape):
+        raise ConfigError(f"{field}: shape = {type(shape).__name__} is out of range: allowed a "
+                          "geodem.shapes.RigidShape (e.g. from geodem.shapes.from_mesh)")
+    if name in SPEC:
+        raise ConfigError(f"{field} = {name!r} is a built-in object: allowed a name other than "
+                          f"{', '.join(ALL_OBJECTS)} for a user object")
+    old = _REGISTRY.get(name)
+    if old is not None:
+        if old is shape or shape_hash(old) == shape_hash(shape):
+            return old
+        raise ConfigError(f"{field} = {name!r} is already registered with another mesh or mass "
+                          f"({old.mass_kg:g} kg, hash {shape_hash(old)}; this one {shape.mass_kg:g} kg, hash "
+                          f"{shape_hash(shape)}): allowed a new name, or geodem.shapes.unregister({name!r}) first")
+    if shape.name != name:
+        shape = RigidShape(name=name, mesh=shape.mesh, mass_kg=shape.mass_kg, inertia_kg_m2=shape.inertia_kg_m2)
+    _REGISTRY[name] = shape
+    return shape
+
+
+def unregister(name: str) -> None:
+    """Forget the registered object ``name`` (scenes built with it keep their own copy)."""
+    if name not in _REGISTRY:
+        raise ConfigError(f"name = {name!r} is out of range: allowed a registered object "
+                          f"({', '.join(_REGISTRY) or 'none registered'})")
+    del _REGISTRY[name]
 
 
 # ----------------------------------------------------------------------------------------------

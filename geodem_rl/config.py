@@ -14,6 +14,7 @@ from geodem.config import ObjectConfig, SceneConfig
 from geodem.errors import ConfigError
 from geodem.layout import POSES, EpisodeLayout
 from geodem.presets import PHYSICS_PRESETS, PRESET_NOTES, preset_scene
+from geodem import shapes
 from geodem.shapes import ALL_OBJECTS, TRAIN_OBJECTS, UNSEEN_OBJECTS
 
 from .thresholds import calibrated_threshold
@@ -33,10 +34,13 @@ TABLETOP_THRESHOLD_N = 0.1
 
 
 
-def parse_objects(spec: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
-    """``train`` | ``unseen`` | ``all`` | ``NAME[,NAME…]`` (names of :mod:`geodem.shapes`) → names."""
+def parse_objects(spec) -> tuple[str, ...]:
+    """``train`` | ``unseen`` | ``all`` | ``NAME[,NAME…]`` (built-in names of :mod:`geodem.shapes` or
+    names given to :func:`geodem.shapes.register`) → names. A list or tuple may also hold
+    :class:`geodem.shapes.RigidShape` objects, registered under their ``.name`` (as ``ObjectConfig`` does)."""
     if not isinstance(spec, str):
-        names = tuple(spec)
+        names = tuple(shapes.register(s.name, s, field="objects").name if isinstance(s, shapes.RigidShape) else s
+                      for s in spec)
     elif spec == "train":
         return TRAIN_OBJECTS
     elif spec == "unseen":
@@ -45,10 +49,11 @@ def parse_objects(spec: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
         return ALL_OBJECTS
     else:
         names = tuple(n.strip() for n in spec.split(",") if n.strip())
-    bad = [n for n in names if n not in ALL_OBJECTS]
+    known = shapes.names()
+    bad = [n for n in names if not isinstance(n, str) or n not in known]
     if not names or bad:
         raise ConfigError(f"objects = {spec!r} is out of range: allowed train, unseen, all or a comma-separated list "
-                          f"of {', '.join(ALL_OBJECTS)}")
+                          f"of object names: {shapes.allowed_names()}")
     return names
 
 
@@ -58,7 +63,8 @@ class TaskConfig:
     :func:`default_task` puts it on its mode's default scene, as the CLIs do).
 
     mode: ``tabletop`` (no beads, the object rests on the table) or ``granular`` (buried in beads).
-    objects: object names, one drawn per episode (uniformly, by the task's generator).
+    objects: object names (built-in or :func:`geodem.shapes.register`-ed; :func:`parse_objects`), one
+        drawn per episode (uniformly, by the task's generator).
     physics: ``paper`` or ``fast`` (see ``PRESET_NOTES``); scene: optional SceneConfig overriding the
     preset's (for tests and studies). beads: beads per env in granular mode.
     history: observation history h (the last h steps). max_episode_steps: time limit.
