@@ -3,6 +3,7 @@
     python -m geodem_rl.evaluate --method a2g --mode tabletop --objects train --trials 200 --json out.json
     python -m geodem_rl.evaluate --method a2g --mode granular --noise-sweep --trials 10 --plot sweep.png
     python -m geodem_rl.evaluate --objects cube --trials 1 --replay replay.html   # or --live (meshcat URL)
+    python -m geodem_rl.evaluate --mode granular --object-mesh part.stl --object-mass 0.2 --trials 5   # a user mesh
 
 Trials of one object are batched over ``--num-envs`` envs, each env running an equal share of them
 (envs that finished their share wait), so the table does not depend on which env finished first.
@@ -118,7 +119,8 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
              seed: int = 0, num_envs: int = 8, checkpoint: str | None = None, noise_levels=None, beads: int = 4000,
              progress: bool = True, watch: Watch | None = None, on_object=None, resume: dict | None = None,
              pose: str | None = None, object_rolling_friction: float | None = None,
-             travel_speed_m_s: float | None = None, closing_speed_m_s: float | None = None) -> dict:
+             travel_speed_m_s: float | None = None, closing_speed_m_s: float | None = None,
+             object_meshes: list[dict] | None = None) -> dict:
     """Evaluate ``method`` (a2g, a2g-push, oracle, checkpoint) per object; returns the JSON-ready dict
     ``{"method", "mode", "physics", "trials_per_object", "per_object", "average", ...}`` and, with
     ``noise_levels``, ``"noise_sweep": [{"force_noise_n", "average", "per_object"}…]`` (the table
@@ -131,7 +133,9 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     rest come out as in one run).
     ``pose`` / ``object_rolling_friction`` / ``travel_speed_m_s`` / ``closing_speed_m_s``: the scene
     options of :class:`geodem_rl.config.TaskConfig` (``layout.pose`` and the fields of those names);
-    each one left None is the mode's default scene's (:data:`geodem_rl.config.DEFAULT_SCENES`)."""
+    each one left None is the mode's default scene's (:data:`geodem_rl.config.DEFAULT_SCENES`).
+    ``object_meshes``: the records (:mod:`geodem_rl.user_objects`) of the user meshes among
+    ``objects``, kept in the result as ``"object_meshes"`` (a resume must have the same ones)."""
     from tqdm.auto import tqdm
 
     from .config import TaskConfig, default_scene, parse_objects, scene_fields
@@ -151,13 +155,14 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     origin = {**({"beads": beads} if mode == "granular" else {}), **provenance(mode, physics)}
     commit = origin.pop("commit")
     earlier = {"resumed_from_commit": resume.get("commit")} if resume is not None else {}
+    meshes = {"object_meshes": [dict(r) for r in object_meshes]} if object_meshes else {}
 
     def result(complete: bool = True) -> dict:
         return dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
-                            complete), policy=label, **scene, **origin, commit=commit, **earlier)
+                            complete), policy=label, **scene, **origin, **meshes, commit=commit, **earlier)
 
     kept = _resumable(resume, method, mode, physics, trials, seed, levels, noise_levels is not None,
-                      {**scene, **origin})
+                      {**scene, **origin}, object_meshes)
     for k, name in enumerate(names):
         if all(name in p for p in kept):
             for j, p in enumerate(kept):
@@ -186,11 +191,16 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
 
 
 def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels, sweep: bool,
-               scene: dict) -> list[dict]:
+               scene: dict, object_meshes=None) -> list[dict]:
     """Per level, the objects' rates that a partial result ``resume`` already has (ValueError naming
-    the first setting that differs from this run's)."""
+    the first setting that differs from this run's; user meshes compare by name, hash and mass)."""
     if resume is None:
         return [dict() for _ in levels]
+    from .user_objects import identity
+
+    if identity(resume.get("object_meshes")) != identity(object_meshes):
+        raise ValueError(f"resume: object meshes {identity(resume.get('object_meshes'))} in the partial result, "
+                         f"but this run has {identity(object_meshes)} (name, hash, mass)")
     want = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "seed": seed, **scene}
     from .config import scene_record
 
@@ -272,12 +282,13 @@ def _write_json(path: str, result: dict) -> None:
 
 def main(argv=None) -> int:
     from .config import add_scene_arguments, scene_options
+    from .user_objects import add_mesh_arguments, register_meshes
 
     ap = argparse.ArgumentParser(description="Success-rate table of a method on the retrieval task.")
     ap.add_argument("--method", choices=["a2g", "a2g-push", "oracle", "checkpoint"], default="a2g")
     ap.add_argument("--checkpoint", help="a trained policy (model_<iter>.pt) for --method checkpoint")
     ap.add_argument("--mode", choices=["tabletop", "granular"], default="tabletop")
-    ap.add_argument("--objects", default="train", help="train, unseen, all or NAME[,NAME...]")
+    add_mesh_arguments(ap, "train, unseen, all or NAME[,NAME...] (default train)")
     ap.add_argument("--trials", type=int, default=20, help="episodes per object")
     ap.add_argument("--force-noise", type=float, default=None, help="half-width of the uniform force noise, N "
                                                                     "(default 0.2, the training noise)")
@@ -302,14 +313,17 @@ def main(argv=None) -> int:
             if not args.json_path or not Path(args.json_path).exists():
                 raise ValueError("--resume needs --json PATH of an earlier, partial run")
             resume = json.loads(Path(args.json_path).read_text())
+        records = register_meshes(args.object_mesh, args.object_mass) if (args.object_mesh or args.object_mass) \
+            else None
+        objects = [r["name"] for r in records] if records else (args.objects or "train")
         import geodem
 
         geodem.init()
-        res = evaluate(args.method, args.mode, args.objects, args.trials, args.force_noise, args.physics, args.seed,
+        res = evaluate(args.method, args.mode, objects, args.trials, args.force_noise, args.physics, args.seed,
                        args.num_envs, args.checkpoint, NOISE_SWEEP_N if args.noise_sweep else None, args.beads,
                        watch=Watch(args.replay, args.live) if (args.replay or args.live) else None,
                        on_object=(lambda part: _write_json(args.json_path, part)) if args.json_path else None,
-                       resume=resume, **scene_options(args, args.mode))
+                       resume=resume, object_meshes=records, **scene_options(args, args.mode))
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

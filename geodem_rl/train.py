@@ -4,6 +4,7 @@
     python -m geodem_rl.train --preset geotact-tabletop --objects cube --num-envs 64 --iterations 60 --run-dir runs/cube
     python -m geodem_rl.train --preset geotact --tabletop-iterations 300 --iterations 200 --run-dir runs/geotact
     python -m geodem_rl.train --run-dir runs/geotact --resume          # continue a killed run (its run.json settings)
+    python -m geodem_rl.train --preset geotact-granular --object-mesh part.stl --object-mass 0.2   # a user mesh
 
 Presets: ``geotact-tabletop`` (tabletop only), ``geotact-granular`` (granular media only, no
 curriculum) and ``geotact`` (tabletop pre-training for ``--tabletop-iterations``, then granular
@@ -14,11 +15,12 @@ Layout of a run directory: one folder per phase (``tabletop/``, ``granular/``) w
 TensorBoard events and ``model_<iter>.pt`` checkpoints (iterations are numbered across phases, so the
 granular phase continues the tabletop count), ``episodes.csv`` (every finished training episode:
 phase, env steps so far, success, length — the training curve's data) and ``run.json`` (the
-command's settings, read back by ``--resume``). The latest checkpoint is the newest ``.pt`` in the
-run directory or one folder below. ``--resume`` reloads it (weights, optimiser state, iteration) and
-trims ``episodes.csv`` back to it, so a killed run continues exactly where its last checkpoint left
-it, with task draws seeded from (seed, iteration) (:func:`stream_seed`); checkpoints are written
-every ``save_interval`` iterations (default 5).
+command's settings, read back by ``--resume``; with ``--object-mesh`` also each mesh's record, path,
+hash and mass, and a resume re-registers the meshes and checks them against it). The latest
+checkpoint is the newest ``.pt`` in the run directory or one folder below. ``--resume`` reloads it
+(weights, optimiser state, iteration) and trims ``episodes.csv`` back to it, so a killed run
+continues exactly where its last checkpoint left it, with task draws seeded from (seed, iteration)
+(:func:`stream_seed`); checkpoints are written every ``save_interval`` iterations (default 5).
 
 PPO hyper-parameters are in :data:`PPO_DEFAULTS` (override with ``--ppo KEY=VALUE``); the policy
 (arctan MLPs, multi-categorical actions) is in :mod:`geodem_rl.policy`.
@@ -323,7 +325,7 @@ def train(args) -> Path:
     else:
         log.trim(0)
     (run_dir / "run.json").write_text(json.dumps(vars(args), indent=2, default=str) + "\n")
-    record_session(run_dir, resume_it)
+    record_session(run_dir, resume_it, getattr(args, "object_meshes", None))
     init_from = Path(args.init_from) if args.init_from else None
     start, last, t0 = 0, None, time.time()
     for k, phase in enumerate(phases):
@@ -371,9 +373,10 @@ def _ppo_overrides(items) -> dict:
     return out
 
 
-def record_session(run_dir: Path, first_iteration: int) -> dict:
+def record_session(run_dir: Path, first_iteration: int, object_meshes: list[dict] | None = None) -> dict:
     """Append this start (or resume) of the run to ``run_dir/provenance.json``: when, from which
-    iteration, the commit, physics version and thread count it trains with; returns the record."""
+    iteration, the commit, physics version and thread count it trains with, and the records of its
+    user meshes (:mod:`geodem_rl.user_objects`) if any; returns the record."""
     import datetime
     import os
 
@@ -386,6 +389,8 @@ def record_session(run_dir: Path, first_iteration: int) -> dict:
     rec = {"started_utc": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
            "first_iteration": int(first_iteration), "commit": commit(), "physics_version": geodem.PHYSICS_VERSION,
            "threads": int(os.environ.get("GEODEM_THREADS", 0)) or None}
+    if object_meshes:
+        rec["object_meshes"] = object_meshes
     path.write_text(json.dumps(sessions + [rec], indent=2) + "\n")
     return rec
 
@@ -394,6 +399,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     """The command's settings: the CLI's, then (with ``--resume``) the killed run's ``run.json`` for
     every option not given again, then the defaults (the README's main job when no preset is given)."""
     from .config import add_scene_arguments
+    from .user_objects import add_mesh_arguments
 
     ap = argparse.ArgumentParser(
         description="Train the GEOTACT policy with PPO (rsl-rl-lib). Without --preset: the README's main job "
@@ -401,7 +407,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--preset", choices=PRESETS, default=None,
                     help="geotact-tabletop, geotact-granular or geotact (tabletop pre-training, then granular "
                          "fine-tuning); default: the main job (geotact, small)")
-    ap.add_argument("--objects", default=None, help=f"train, unseen, all or NAME[,NAME...] (default {_d('objects')})")
+    add_mesh_arguments(ap, f"train, unseen, all or NAME[,NAME...] (default {_d('objects')})")
     ap.add_argument("--num-envs", type=int, default=None, help=f"envs stepped together (default {_d('num_envs')})")
     ap.add_argument("--granular-num-envs", type=int, default=None,
                     help=f"envs of the granular phase (default {_d('granular_num_envs', 'num-envs')})")
@@ -426,10 +432,15 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--eval-trials", type=int, default=None,
                     help=f"evaluate the final checkpoint, trials per object (default {_d('eval_trials')}; 0: none)")
     args = ap.parse_args(argv)
+    args.object_meshes = None  # the records of the run's user meshes: those it started with, on a resume
     saved_run = Path(args.run_dir or "") / "run.json"
     if args.resume and args.run_dir and saved_run.is_file():  # the killed run's settings, unless given again
         saved = json.loads(saved_run.read_text())
+        # objects given again (by name or by mesh) replace the run's, whichever way it named them
+        fresh_objects = args.objects is not None or args.object_mesh is not None
         for key, value in saved.items():
+            if fresh_objects and key in ("objects", "object_mesh", "object_mass", "object_meshes"):
+                continue
             if getattr(args, key, None) is None and key not in ("resume", "ppo"):
                 setattr(args, key, value)
         # the saved overrides, then those given again on top of them (a later item of a key wins)
@@ -437,9 +448,23 @@ def parse_args(argv=None) -> argparse.Namespace:
     main_job = args.preset is None
     defaults = MAIN_JOB if main_job else {**PRESET_DEFAULTS, "run_dir": "runs/" + args.preset}
     for key, value in {"seed": 0, "physics": "fast", **defaults}.items():
-        if getattr(args, key, None) is None:
+        if getattr(args, key, None) is None and not (key == "objects" and (args.object_mesh or args.object_mass)):
             setattr(args, key, value)
     return args
+
+
+def _register_meshes(args) -> None:
+    """Register the run's ``--object-mesh`` objects (on a resume: check them against run.json's
+    records) and make them the run's objects."""
+    from .user_objects import check_records, register_meshes
+
+    if not (args.object_mesh or args.object_mass):
+        return
+    records = register_meshes(args.object_mesh, args.object_mass)
+    check_records(args.object_meshes, records)
+    args.object_meshes = records
+    args.object_mesh = [r["path"] for r in records]
+    args.objects = [r["name"] for r in records]
 
 
 def main(argv=None) -> int:
@@ -447,6 +472,7 @@ def main(argv=None) -> int:
 
     args = parse_args(argv)
     try:
+        _register_meshes(args)
         args.ppo = _ppo_overrides(args.ppo)
         for name in ("num_envs", "iterations", "tabletop_iterations", "beads"):
             if int(getattr(args, name)) < (0 if name == "beads" else 1):
@@ -477,7 +503,7 @@ def main(argv=None) -> int:
         for mode, ckpt in runs:
             res = evaluate("checkpoint", mode, args.objects, args.eval_trials, physics=args.physics, seed=args.seed + 7,
                            num_envs=min(8, args.eval_trials), checkpoint=str(ckpt), beads=args.beads,
-                           **scene_options(args, mode))
+                           object_meshes=args.object_meshes, **scene_options(args, mode))
             table = markdown_table(res)
             out = Path(args.run_dir) / f"eval_{mode}.json"
             out.write_text(json.dumps(dict(res, checkpoint=str(ckpt)), indent=2) + "\n")
