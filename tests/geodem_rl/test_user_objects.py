@@ -105,6 +105,8 @@ def _tiny_train(run, *extra):
 def test_a_mesh_training_run_records_its_meshes_and_resumes_with_them(tmp_path, capsys):
     import torch
 
+    from geodem_rl.train import parse_args
+
     m = _stl(tmp_path / "part.stl")
     run = tmp_path / "run"
     assert _tiny_train(run, "--object-mesh", m, "--object-mass", "0.2") == 0
@@ -114,11 +116,14 @@ def test_a_mesh_training_run_records_its_meshes_and_resumes_with_them(tmp_path, 
     assert json.loads((run / "provenance.json").read_text())[0]["object_meshes"] == [record]
     assert torch.load(run / "tabletop" / "model_0.pt", weights_only=False)["infos"]["objects"] == ["part"]
     # a fresh process knows nothing of the mesh: the resume registers it again from run.json
+    assert parse_args(["--run-dir", str(run), "--resume"]).object_meshes == [record]  # to check the mesh against
     shapes.unregister("part")
     assert _tiny_train(run, "--resume", "--iterations", "2") == 0
     assert shapes.get("part").mass_kg == 0.2
-    assert torch.load(run / "tabletop" / "model_1.pt", weights_only=False)["iter"] == 1
+    assert torch.load(run / "tabletop" / "model_1.pt", weights_only=False)["infos"]["objects"] == ["part"]
     assert len(json.loads((run / "provenance.json").read_text())) == 2
+    # objects given again replace the run's: no mesh then
+    assert parse_args(["--run-dir", str(run), "--resume", "--objects", "cube"]).object_mesh is None
     # the mesh file changed since: the resume is refused, naming the flag
     shapes.unregister("part")
     _stl(tmp_path / "part.stl", (0.05, 0.035, 0.02))
