@@ -24,6 +24,18 @@ def test_tabletop_grasp_lifts_the_cube():
     assert res["object_rise_m"] >= 0.08
 
 
+def test_custom_object_buries_its_own_mesh_and_lifts_it_out():
+    from geodem import shapes
+
+    try:
+        res = _load("custom_object").run()  # writes a capsule STL of its own
+    finally:
+        shapes._REGISTRY.pop("capsule", None)
+    assert res["object"] == "capsule" and res["mesh"].endswith("capsule.stl") and len(res["hash"]) == 16
+    assert res["buried"] is True and res["lifted"] is True and res["clear_of_bed"] is True
+    assert res["object_rise_m"] >= 0.08
+
+
 @pytest.mark.slow
 def test_buried_push_cli_json():
     out = subprocess.run([sys.executable, str(EXAMPLES / "buried_push.py"), "--object", "cube", "--json",

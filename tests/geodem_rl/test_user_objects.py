@@ -150,7 +150,7 @@ def test_granular_evaluation_and_training_on_a_mesh(tmp_path):
     assert res["per_object"]["part"] in (0.0, 1.0)
     # training on the same scene reuses the evaluation's bank
     run = tmp_path / "run"
-    assert train_main(["--preset", "geotact-granular", "--iterations", "1", "--num-envs", "1", *small,
+    assert train_main(["--preset", "geotact-granular", "--iterations", "1", "--num-envs", "2", *small,
                        "--object-mesh", m, "--object-mass", "0.2", "--run-dir", str(run),
                        "--ppo", "num_steps_per_env=2"]) == 0
     assert json.loads((run / "run.json").read_text())["object_meshes"] == [record]
