@@ -17,6 +17,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from geodem.shapes import RigidShape
+
 from .config import default_task
 from .env import ACTION_NVEC, RetrievalEnv
 
@@ -24,7 +26,8 @@ __all__ = ["RetrievalGymEnv"]
 
 
 class RetrievalGymEnv(gym.Env):
-    """One retrieval episode at a time. mode: ``tabletop``/``granular``; object: a name or a list
+    """One retrieval episode at a time. mode: ``tabletop``/``granular``; object: a name (built-in or
+    registered, :func:`geodem.shapes.register`), a :class:`geodem.shapes.RigidShape`, or a list of them
     (one drawn per episode); seed: seeds the task's generators until ``reset(seed=...)``; other keywords go to
     :class:`TaskConfig` (e.g. ``physics="paper"``, ``force_noise_n=1.0``), on the mode's default scene
     (:func:`geodem_rl.config.default_task`) unless they set its options."""
@@ -32,7 +35,7 @@ class RetrievalGymEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, mode: str = "tabletop", object: str | tuple[str, ...] = "cube", seed: int = 0, **task):
-        objects = (object,) if isinstance(object, str) else tuple(object)
+        objects = (object,) if isinstance(object, (str, RigidShape)) else tuple(object)
         self._env = RetrievalEnv(default_task(mode, objects=objects, num_envs=1, seed=seed, **task), progress=False)
         self._env.auto_reset = False  # gymnasium's caller resets
         n = self._env.num_obs

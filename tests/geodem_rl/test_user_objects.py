@@ -134,7 +134,7 @@ def test_a_mesh_training_run_records_its_meshes_and_resumes_with_them(tmp_path, 
 # ---- the acceptance runs, small (granular: a bank of 8 settled beds with the mesh buried) ----
 
 
-@pytest.mark.slow  # a granular bank of 8 beds (1000 beads each) and an episode: minutes at 1 thread
+@pytest.mark.slow  # a granular bank of 8 beds (1500 beads each), an evaluation and a training iteration: ~3 min
 def test_granular_evaluation_and_training_on_a_mesh(tmp_path):
     from geodem_rl.evaluate import main as evaluate_main
     from geodem_rl.train import main as train_main
