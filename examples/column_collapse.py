@@ -24,14 +24,15 @@ from geodem.config import CylinderWall
 
 
 def floor_layer(radius_m: float, r: float, centre: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Bead centres of a rough floor: a square lattice of pitch 2r at z = r over a disc, jittered
-    sideways by up to r/4 (so that the free beads find no flat rows to roll along)."""
-    n = int(radius_m // (2 * r))
-    g = np.arange(-n, n + 1) * 2.0 * r
+    """Bead centres of a rough floor: a square lattice of pitch 2.1 r at z = r over a disc, jittered
+    sideways by up to 0.04 r (so that the free beads find no straight rows to roll along)."""
+    pitch = 2.1 * r
+    n = int(radius_m // pitch)
+    g = np.arange(-n, n + 1) * pitch
     gx, gy = np.meshgrid(g, g)
     keep = np.hypot(gx, gy) <= radius_m
     pts = np.stack([gx[keep], gy[keep], np.full(keep.sum(), r)], axis=1)
-    pts[:, :2] += rng.uniform(-0.05 * r, 0.05 * r, size=(len(pts), 2))  # keep neighbours apart
+    pts[:, :2] += rng.uniform(-0.04 * r, 0.04 * r, size=(len(pts), 2))  # neighbours stay apart
     return pts + [centre[0], centre[1], 0.0]
 
 
@@ -50,12 +51,13 @@ def column(count: int, tube_radius_m: float, r: float, z0: float, centre: np.nda
     return pts + [centre[0], centre[1], 0.0]
 
 
-def repose_angle(x: np.ndarray, r: float, centre: np.ndarray, bins: int = 24) -> tuple[float, np.ndarray]:
-    """The angle (deg) of the pile's flank: its surface height (the top bead of each radial bin)
-    against the distance from the axis, fitted by a line where the surface lies between 15 % and
-    85 % of the pile's height. Returns the angle and the profile (bin centre m, height m)."""
+def repose_angle(x: np.ndarray, r: float, centre: np.ndarray) -> tuple[float, np.ndarray]:
+    """The angle (deg) of the pile's flank: its surface height (the mean of the top three beads of
+    each radial bin, 4 r wide, out to where 98 % of the beads lie; stray beads that rolled away are
+    left out) against the distance from the axis, fitted by a line where the surface lies between
+    15 % and 85 % of the pile's height. Returns the angle and the profile (bin centre m, height m)."""
     rho = np.hypot(x[:, 0] - centre[0], x[:, 1] - centre[1])
-    edges = np.linspace(0.0, rho.max() + 1e-9, bins + 1)
+    edges = np.arange(0.0, np.quantile(rho, 0.98) + 4 * r, 4 * r)
     mids, tops = [], []
     for lo, hi in zip(edges[:-1], edges[1:]):
         sel = (rho >= lo) & (rho < hi)
@@ -77,7 +79,7 @@ def main() -> None:
     ap.add_argument("--rolling-friction", type=float, default=0.0, help="beads' rolling resistance coefficient")
     ap.add_argument("--beads", type=int, default=2500, help="beads in the column")
     ap.add_argument("--bead-radius", type=float, default=0.004, help="bead radius, m")
-    ap.add_argument("--tube-radius", type=float, default=0.045, help="tube radius, m")
+    ap.add_argument("--tube-radius", type=float, default=0.07, help="tube radius, m")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     if not args.rolling_friction >= 0:
@@ -90,12 +92,14 @@ def main() -> None:
     floor = floor_layer(0.5 * box - 2 * r, r, centre, rng)
     col = column(args.beads, args.tube_radius, r, 3.2 * r, centre, rng)
     height = col[:, 2].max() + 2 * r
+    # the beads, the floor plane beyond the rough floor and the tube all of one material
     bead = geodem.MaterialConfig(rolling_friction=args.rolling_friction, sliding_friction=0.5)
     cfg = geodem.SceneConfig(
         bead=bead,
+        wall=bead,
         bed=geodem.BedConfig(bead_radius_m=r, count=len(floor) + len(col), container_x_m=box, container_y_m=box,
                              container_height_m=height, walls=False, fixed_beads=True,
-                             cylinders=(CylinderWall(centre[0], centre[1], args.tube_radius),)),
+                             cylinders=(CylinderWall(centre[0], centre[1], args.tube_radius, bottom_m=1.5 * r),)),
         sim=geodem.SimConfig(dt_s=8e-5, seed=args.seed),
     )
     geodem.init()
@@ -112,8 +116,9 @@ def main() -> None:
     sc.settle(2.0, ke_per_bead_j=1e-8, desc="collapse")
     x = sc.bead_positions()[0][free].astype(np.float64)
     angle, profile = repose_angle(x, r, centre)
-    print("radial profile (m):  " + "  ".join(f"{p:.3f}:{h:.3f}" for p, h in profile))
-    print(f"pile: {x[:, 2].max() + r:.3f} m high, {np.hypot(*(x[:, :2] - centre).T).max():.3f} m across (radius)")
+    print("radial profile, distance:height (m):  " + "  ".join(f"{p:.3f}:{h:.3f}" for p, h in profile))
+    spread = np.quantile(np.hypot(*(x[:, :2] - centre).T), 0.98)
+    print(f"pile: {x[:, 2].max() + r:.3f} m high, 98 % of the beads within {spread:.3f} m of the axis")
     print(f"angle of repose: {angle:.1f} deg")
 
 

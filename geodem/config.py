@@ -60,15 +60,17 @@ _KEY_IF_SET = {"key": "if_set"}
 @dataclass(frozen=True)
 class CylinderWall:
     """A vertical cylinder wall of infinite height about the axis (center_x_m, center_y_m), radius
-    ``radius_m``: a thin tube (beads inside are held in, beads outside kept out), or with ``solid`` a
-    solid post (beads kept out). It has the wall material; each env can remove it and put it back
-    between steps (:meth:`geodem.Scene.set_wall`), starting enabled if ``enabled``."""
+    ``radius_m`` standing on ``bottom_m``: a thin tube (beads inside are held in, beads outside kept
+    out), or with ``solid`` a solid post (beads kept out). It has the wall material; each env can
+    remove it and put it back between steps (:meth:`geodem.Scene.set_wall`), starting enabled if
+    ``enabled``."""
 
     center_x_m: float = 0.16
     center_y_m: float = 0.16
     radius_m: float = 0.05
     solid: bool = False
     enabled: bool = True
+    bottom_m: float = 0.0  # its lower rim: beads (and clump spheres) centred below it do not feel it
 
 
 @dataclass(frozen=True)
@@ -328,7 +330,7 @@ def _validate_bed(bed: BedConfig) -> None:
     for k, cyl in enumerate(bed.cylinders):
         name = f"bed.cylinders[{k}]"
         _check(isinstance(cyl, CylinderWall), name, cyl, "a CylinderWall")
-        for fld in ("center_x_m", "center_y_m"):
+        for fld in ("center_x_m", "center_y_m", "bottom_m"):
             _check(_finite(getattr(cyl, fld)), f"{name}.{fld}", getattr(cyl, fld), "a finite number (m)")
         _check(_finite(cyl.radius_m) and cyl.radius_m > 0.0, f"{name}.radius_m", cyl.radius_m, "> 0 m")
         for fld in ("solid", "enabled"):

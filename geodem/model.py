@@ -119,10 +119,11 @@ class Model:
         self.law_of = pair_law(cfg.objects.material, g.material, r_star=rc * rf / (rc + rf), m_star=ref_object_mass,
                                coefficients=coefficients(pr.object_finger))
         self.planes = planes(cfg)  # (inward unit normal, offset m)
-        # vertical cylinder walls: (axis x m, axis y m, radius m, 1 solid post / 0 thin tube); each env
-        # enables or removes each one at run time (State.cyl_on)
+        # vertical cylinder walls: (axis x m, axis y m, radius m, 1 solid post / 0 thin tube, lower rim
+        # z m); each env enables or removes each one at run time (State.cyl_on)
         self.cylinder_configs = tuple(bed.cylinders)
-        self.cylinders = [(c.center_x_m, c.center_y_m, c.radius_m, 1.0 if c.solid else 0.0) for c in bed.cylinders]
+        self.cylinders = [(c.center_x_m, c.center_y_m, c.radius_m, 1.0 if c.solid else 0.0, c.bottom_m)
+                          for c in bed.cylinders]
         # wall-history slots per bead and clump sphere: the planes', then the cylinders'
         self.n_plane_walls = len(self.planes)
         self.n_walls = self.n_plane_walls + len(self.cylinders)

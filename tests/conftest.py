@@ -15,3 +15,14 @@ def geodem_runtime(tmp_path_factory):
     # GEODEM_THREADS=1 when another busy process shares the cores (spinning workers need their cores)
     threads = int(os.environ.get("GEODEM_THREADS", 0)) or min(2, os.cpu_count() or 1)
     return geodem.init(arch="cpu", threads=threads)
+
+
+@pytest.fixture
+def clean_shape_registry():
+    """The test starts and ends with the shape registry it found (the registry is process-wide)."""
+    from geodem import shapes
+
+    before = dict(shapes._REGISTRY)
+    yield
+    shapes._REGISTRY.clear()
+    shapes._REGISTRY.update(before)

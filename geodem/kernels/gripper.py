@@ -185,6 +185,23 @@ def finger_frame(md: ti.template(), st: ti.template(), e, fi: ti.template()):
 
 
 @ti.func
+def _object_contact(st: ti.template(), e, fi: ti.template()):
+    """The object's clump spheres on finger fi as one contact: their summed force (N, world), their
+    points weighted by the force's magnitude (N m) and the weights' sum (N)."""
+    fo = ti.Vector([0.0, 0.0, 0.0])
+    po = ti.Vector([0.0, 0.0, 0.0])
+    wsum = 0.0
+    for s in range(st.clump_count[e]):
+        f = st.cl_finger_force[e, s, fi]
+        fm = f.norm()
+        if fm > 0.0:
+            fo += f
+            po += fm * st.cl_finger_point[e, s, fi]
+            wsum += fm
+    return fo, po, wsum
+
+
+@ti.func
 def read_tactile(md: ti.template(), st: ti.template(), e, fi: ti.template()):
     """Reduce finger fi's contacts of the last substep into its tactile reading (finger frame).
 
@@ -209,16 +226,7 @@ def read_tactile(md: ti.template(), st: ti.template(), e, fi: ti.template()):
                 best_f = f
                 best_p = st.bf_point[e, i, fi]
     if ti.static(md.has_object):
-        fo = ti.Vector([0.0, 0.0, 0.0])
-        po = ti.Vector([0.0, 0.0, 0.0])
-        wsum = 0.0
-        for s in range(st.clump_count[e]):
-            f = st.cl_finger_force[e, s, fi]
-            fm = f.norm()
-            if fm > 0.0:
-                fo += f
-                po += fm * st.cl_finger_point[e, s, fi]
-                wsum += fm
+        fo, po, wsum = _object_contact(st, e, fi)
         if wsum > 0.0:
             net += fo
             count += 1
@@ -259,16 +267,7 @@ def add_object_tactile(md: ti.template(), st: ti.template(), e):
     centroid of its clump spheres' points) to the step sums, and count the substep."""
     if ti.static(md.has_object):
         for fi in ti.static(range(2)):
-            fo = ti.Vector([0.0, 0.0, 0.0])
-            po = ti.Vector([0.0, 0.0, 0.0])
-            wsum = 0.0
-            for s in range(st.clump_count[e]):
-                f = st.cl_finger_force[e, s, fi]
-                fm = f.norm()
-                if fm > 0.0:
-                    fo += f
-                    po += fm * st.cl_finger_point[e, s, fi]
-                    wsum += fm
+            fo, po, wsum = _object_contact(st, e, fi)
             if wsum > 0.0:
                 to_frame, origin = finger_frame(md, st, e, fi)
                 _add_sample(st.obj_fsum, st.obj_psum, (e, fi), to_frame, origin, fo, po / wsum)

@@ -34,7 +34,8 @@ def cylinder_gap(md: ti.template(), c: ti.template(), p):
 @ti.func
 def wall_gap(md: ti.template(), st: ti.template(), e, k: ti.template(), p):
     """Wall slot ``k`` of env e (the planes, then the cylinders): inward unit normal, signed distance
-    of p (m) and whether the wall is there (planes always; a cylinder while env e has it enabled)."""
+    of p (m) and whether the wall is there (planes always; a cylinder while env e has it enabled and
+    p is above its lower rim)."""
     normal = ti.Vector([0.0, 0.0, 0.0])
     gap = 0.0
     on = 1
@@ -43,4 +44,6 @@ def wall_gap(md: ti.template(), st: ti.template(), e, k: ti.template(), p):
     else:
         normal, gap = cylinder_gap(md, k - md.n_plane_walls, p)
         on = st.cyl_on[e, k - md.n_plane_walls]
+        if p[2] < md.cylinders[k - md.n_plane_walls][4]:  # below its rim
+            on = 0
     return normal, gap, on

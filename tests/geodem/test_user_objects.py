@@ -15,13 +15,7 @@ from geodem.config import GripperConfig, ObjectConfig, SceneConfig, validate
 from geodem.errors import ConfigError
 
 
-@pytest.fixture(autouse=True)
-def clean_registry():
-    """Each test starts and ends with the registry it found (the registry is process-wide)."""
-    before = dict(shapes._REGISTRY)
-    yield
-    shapes._REGISTRY.clear()
-    shapes._REGISTRY.update(before)
+pytestmark = pytest.mark.usefixtures("clean_shape_registry")
 
 
 def _box(extents=(0.045, 0.03, 0.025), mass=0.1, name="brick"):

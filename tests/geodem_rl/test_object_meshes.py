@@ -13,13 +13,7 @@ from geodem_rl.config import TaskConfig, parse_objects, scene_config
 from geodem_rl.user_objects import check_records, register_meshes
 
 
-@pytest.fixture(autouse=True)
-def clean_registry():
-    """Each test starts and ends with the registry it found (the registry is process-wide)."""
-    before = dict(shapes._REGISTRY)
-    yield
-    shapes._REGISTRY.clear()
-    shapes._REGISTRY.update(before)
+pytestmark = pytest.mark.usefixtures("clean_shape_registry")
 
 
 def _stl(path, extents=(0.05, 0.035, 0.03)):
