@@ -304,8 +304,14 @@ def train(args) -> Path:
     run_dir = Path(args.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     ppo = dict(PPO_DEFAULTS, **args.ppo)
-    log = EpisodeLog(run_dir / "episodes.csv")
     phases = plan(args)
+    for ph in phases:  # PPO splits each iteration's transitions into mini-batches: none may be empty
+        n = ph.num_envs * int(ppo["num_steps_per_env"])
+        if n < int(ppo["num_mini_batches"]):
+            raise ValueError(f"--num-envs × --ppo num_steps_per_env = {ph.num_envs} × {ppo['num_steps_per_env']} = {n} "
+                             f"transitions per iteration ({ph.name}) is out of range: allowed >= --ppo "
+                             f"num_mini_batches = {ppo['num_mini_batches']}")
+    log = EpisodeLog(run_dir / "episodes.csv")
     names = [p.name for p in phases]
     done_phases, resume_ckpt, resume_it = 0, None, 0
     ckpt = latest_checkpoint(run_dir)

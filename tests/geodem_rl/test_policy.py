@@ -346,6 +346,16 @@ def test_reward_scale_multiplies_what_ppo_learns_from_and_bad_scales_are_refused
         assert "reward_scale" in capsys.readouterr().err
 
 
+def test_fewer_transitions_than_mini_batches_are_refused(capsys, tmp_path):
+    """1 env × 2 steps cannot fill 4 mini-batches (PPO crashed on the empty batch)."""
+    from geodem_rl.train import main
+
+    args = ["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "1", "--run-dir", str(tmp_path)]
+    assert main(args + ["--ppo", "num_steps_per_env=2"]) == 2
+    err = capsys.readouterr().err
+    assert "1 × 2 = 2 transitions per iteration (tabletop) is out of range" in err and "num_mini_batches = 4" in err
+
+
 def test_ppo_switches_take_yes_and_no_words_and_refuse_others():
     from geodem_rl.train import _ppo_overrides
 
