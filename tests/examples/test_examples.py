@@ -1,4 +1,4 @@
-"""The examples run and report what they claim (the longer one is marked slow)."""
+"""The examples run and report what they claim (the longer ones are marked slow)."""
 
 import importlib.util
 import json
@@ -25,6 +25,7 @@ def test_tabletop_grasp_lifts_the_cube():
     assert res["object_rise_m"] >= 0.08
 
 
+@pytest.mark.slow  # tests/geodem/test_user_objects.py buries and lifts a user mesh in the default run
 def test_custom_object_buries_its_own_mesh_and_lifts_it_out():
     from geodem import shapes
 
