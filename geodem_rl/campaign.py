@@ -8,11 +8,13 @@
 A packed run (the protocol: docs/campaign.md) is a folder of four files, replaced in place on every
 save: ``run.json``, ``episodes.csv`` (and ``provenance.json``: one record per start or resume of the
 run, with its commit) as :mod:`geodem_rl.train` wrote them, ``checkpoint.pt`` (the latest checkpoint:
-actor and critic weights in float32, the Adam moments in bfloat16, ~3.9 MB instead of 5.8 MB) and
+actor and critic weights in float32, Adam's second moments in bfloat16 and its first moments left
+out, ~2.9 MB instead of 5.8 MB; packs of before 2026-12-21's eighth session hold both moments) and
 ``state.json`` (iteration, env steps, phase, when, the physics version and force threshold;
 ``commit`` is the code the run last trained with, ``trained_at`` every commit it trained with,
 ``saved_at`` the checkout that packed it). ``restore`` writes them back as a run directory whose
-latest checkpoint is the packed one (moments back in float32), so that ``train --resume`` continues
+latest checkpoint is the packed one (second moments back in float32, first moments as zeros: with
+β1 = 0.9 Adam rebuilds them within one iteration's 20 updates), so that ``train --resume`` continues
 from it; a resumed run is not bit-identical to an unkilled one (the moments lost precision), it
 continues the same run.
 """
@@ -34,19 +36,43 @@ from .train import latest_checkpoint
 
 __all__ = ["save", "restore", "status", "plateau", "PACKED_MOMENTS"]
 
-PACKED_MOMENTS = ("exp_avg", "exp_avg_sq")  # the Adam state kept at reduced precision
+PACKED_MOMENTS = ("exp_avg_sq",)  # the Adam state kept, at reduced precision
+DROPPED_MOMENTS = ("exp_avg",)  # left out of a pack (~1 MB of each save), zeros on restore
 FILES = ("run.json", "episodes.csv", "checkpoint.pt", "state.json")
 SESSIONS = "provenance.json"  # written by train since 2026-12-21; packed and restored when present
 
 
-def _cast_moments(saved: dict, dtype) -> dict:
-    """``saved`` with the Adam moments of its optimiser state cast to ``dtype`` (a shallow copy)."""
+def _optimizer(saved: dict) -> dict:
     opt = saved.get("optimizer_state_dict")
     if opt is None:
         raise ValueError("the checkpoint has no optimizer_state_dict: allowed a model_<iter>.pt written by "
                          "geodem_rl.train (an exported policy cannot be resumed)")
-    state = {k: {n: (t.to(dtype) if n in PACKED_MOMENTS else t) for n, t in s.items()}
-             for k, s in opt["state"].items()}
+    return opt
+
+
+def _pack_moments(saved: dict) -> dict:
+    """``saved`` as packed (a shallow copy): the second moments in bfloat16, the first left out."""
+    import torch
+
+    opt = _optimizer(saved)
+    state = {k: {n: (t.to(torch.bfloat16) if n in PACKED_MOMENTS else t) for n, t in s.items()
+                 if n not in DROPPED_MOMENTS} for k, s in opt["state"].items()}
+    return dict(saved, optimizer_state_dict=dict(opt, state=state))
+
+
+def _unpack_moments(saved: dict) -> dict:
+    """A packed checkpoint back as train writes it: every moment in float32, the first moments as zeros
+    where the pack left them out (older packs kept them in bfloat16)."""
+    import torch
+
+    opt = _optimizer(saved)
+    state = {}
+    for k, s in opt["state"].items():
+        s = {n: (t.to(torch.float32) if n in (*PACKED_MOMENTS, *DROPPED_MOMENTS) else t) for n, t in s.items()}
+        if "exp_avg_sq" in s:
+            for n in DROPPED_MOMENTS:
+                s.setdefault(n, torch.zeros_like(s["exp_avg_sq"]))
+        state[k] = s
     return dict(saved, optimizer_state_dict=dict(opt, state=state))
 
 
@@ -68,7 +94,7 @@ def save(run_dir: str | Path, dest: str | Path) -> dict:
     settings = json.loads((run / "run.json").read_text())
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / "checkpoint.pt.part"
-    torch.save(_cast_moments(saved, torch.bfloat16), tmp)
+    torch.save(_pack_moments(saved), tmp)
     tmp.replace(out / "checkpoint.pt")
     shutil.copyfile(run / "run.json", out / "run.json")
     shutil.copyfile(run / "episodes.csv", out / "episodes.csv")
@@ -113,7 +139,7 @@ def restore(src: str | Path, run_dir: str | Path, force: bool = False) -> Path:
     saved = torch.load(pack / "checkpoint.pt", map_location="cpu", weights_only=False)
     (run / phase).mkdir(parents=True, exist_ok=True)
     dst = run / phase / f"model_{it}.pt"
-    torch.save(_cast_moments(saved, torch.float32), dst)
+    torch.save(_unpack_moments(saved), dst)
     settings = json.loads((pack / "run.json").read_text())
     settings["run_dir"] = str(run)
     (run / "run.json").write_text(json.dumps(settings, indent=2) + "\n")

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 import torch
 
-from geodem_rl.campaign import FILES, PACKED_MOMENTS, SESSIONS, plateau, restore, save, status
+from geodem_rl.campaign import DROPPED_MOMENTS, FILES, PACKED_MOMENTS, SESSIONS, plateau, restore, save, status
 
 REPO = Path(__file__).resolve().parents[2]
 COMMITTED = sorted(p for p in (REPO / "campaign").glob("*") if (p / "state.json").is_file())
 TINY = ["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--seed", "0"]
 
 
-def _moments(saved: dict) -> list[torch.Tensor]:
-    return [t for s in saved["optimizer_state_dict"]["state"].values() for n, t in s.items() if n in PACKED_MOMENTS]
+def _moments(saved: dict, names=PACKED_MOMENTS) -> list[torch.Tensor]:
+    return [t for s in saved["optimizer_state_dict"]["state"].values() for n, t in s.items() if n in names]
 
 
 def test_a_packed_run_resumes_from_its_packed_files(tmp_path):
@@ -37,7 +37,8 @@ def test_a_packed_run_resumes_from_its_packed_files(tmp_path):
     assert state["physics_version"] >= 1 and state["threshold_n"] > 0
     assert (pack / "checkpoint.pt").stat().st_size < 0.8 * (run / "tabletop" / "model_1.pt").stat().st_size
     packed = torch.load(pack / "checkpoint.pt", weights_only=False)
-    assert all(t.dtype == torch.bfloat16 for t in _moments(packed))
+    assert _moments(packed) and all(t.dtype == torch.bfloat16 for t in _moments(packed))
+    assert not _moments(packed, DROPPED_MOMENTS)  # the first moments are left out
     for k in ("actor_state_dict", "critic_state_dict"):  # the weights exactly as trained
         assert all(torch.equal(packed[k][n], full[k][n]) for n in full[k])
 
@@ -46,8 +47,12 @@ def test_a_packed_run_resumes_from_its_packed_files(tmp_path):
     ckpt = restore(pack, run2)
     assert ckpt == run2 / "tabletop" / "model_1.pt"
     back = torch.load(ckpt, weights_only=False)
+    assert len(_moments(back)) == len(_moments(full)) > 0
     for a, b in zip(_moments(back), _moments(full)):
         assert a.dtype == torch.float32 and torch.equal(a, b.to(torch.bfloat16).float())
+    zeros = _moments(back, DROPPED_MOMENTS)
+    assert len(zeros) == len(_moments(full, DROPPED_MOMENTS)) > 0
+    assert all(a.dtype == torch.float32 and not a.any() for a in zeros)
     assert json.loads((run2 / "run.json").read_text())["run_dir"] == str(run2)
     assert json.loads((run2 / SESSIONS).read_text()) == first
     with pytest.raises(ValueError, match="already holds"):  # never over a run as new as the pack
