@@ -85,12 +85,15 @@ class Watch:
             self.view.close()
 
 
-def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = None) -> np.ndarray:
+def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = None,
+               sim_errors: list | None = None) -> np.ndarray:
     """Run ``trials`` episodes over the env's envs (equal shares, env e first); returns success per
-    trial (bool array, env-major order)."""
+    trial (bool array, env-major order). ``sim_errors``: a list that receives, in the same order,
+    whether each trial ended because the physics tripped a guard (a failure)."""
     n = env.num_envs
     share = np.array([trials // n + (1 if e < trials % n else 0) for e in range(n)])
     results = [[] for _ in range(n)]
+    errors = [[] for _ in range(n)]
     env.set_paused(torch.from_numpy(share == 0))
     if hasattr(policy, "reset"):
         policy.reset(torch.ones(n, dtype=torch.bool))
@@ -104,14 +107,17 @@ def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = No
         if watch is not None:
             watch.step(env)
         obs = obs_td["policy"]
-        for e in torch.nonzero(done).flatten().tolist():
+        for i, e in enumerate(torch.nonzero(done).flatten().tolist()):
             results[e].append(bool(extras["success"][e]))
+            errors[e].append(bool(extras["episode"]["sim_errors"][i]))
             if progress is not None:
                 progress.update(1)
         if hasattr(policy, "reset"):
             policy.reset(done)
         env.set_paused(torch.tensor([len(r) >= s for r, s in zip(results, share)]))
     env.set_paused(torch.zeros(n, dtype=torch.bool))
+    if sim_errors is not None:
+        sim_errors.extend(x for r in errors for x in r)
     return np.array([x for r in results for x in r], dtype=bool)
 
 
@@ -147,6 +153,7 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
         raise ValueError(f"trials = {trials!r} is out of range: allowed an integer >= 1")
     levels = list(noise_levels) if noise_levels is not None else [force_noise_n]
     per_level = [dict() for _ in levels]
+    errors_level = [dict() for _ in levels]  # per object: trials ended by a tripped guard
     t0 = time.time()
     bar = tqdm(total=len(names) * trials * len(levels), desc=f"{method} {mode}", unit="ep", disable=not progress)
     label = method
@@ -159,14 +166,18 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
 
     def result(complete: bool = True) -> dict:
         return dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
-                            complete), policy=label, **scene, **origin, **meshes, commit=commit, **earlier)
+                            complete, errors_level), policy=label, **scene, **origin, **meshes, commit=commit,
+                    **earlier)
 
     kept = _resumable(resume, method, mode, physics, trials, seed, levels, noise_levels is not None,
                       {**scene, **origin}, object_meshes)
+    kept_errors = _resumed_errors(resume, len(levels), noise_levels is not None)
     for k, name in enumerate(names):
         if all(name in p for p in kept):
             for j, p in enumerate(kept):
                 per_level[j][name] = p[name]
+                if name in kept_errors[j]:
+                    errors_level[j][name] = kept_errors[j][name]
             bar.update(trials * len(levels))
             continue
         cfg = TaskConfig(mode=mode, objects=(name,), num_envs=min(num_envs, trials), seed=seed + 1000 * k,
@@ -181,13 +192,24 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
             env.reset()
             bar.set_postfix_str(f"{name}" + (f" noise {level:g} N" if level is not None else ""))
             first = watch if (k == 0 and j == 0) else None
-            per_level[j][name] = float(run_trials(env, policy, trials, bar, first).mean())
+            errs = []
+            per_level[j][name] = float(run_trials(env, policy, trials, bar, first, sim_errors=errs).mean())
+            errors_level[j][name] = int(sum(errs))
             if first is not None:
                 first.finish()
         if on_object is not None and k < len(names) - 1:
             on_object(result(complete=False))
     bar.close()
     return result()
+
+
+def _resumed_errors(resume: dict | None, n_levels: int, sweep: bool) -> list[dict]:
+    """Per level, the guard-trip counts a partial result ``resume`` holds (empty where it has none)."""
+    if resume is None:
+        return [{} for _ in range(n_levels)]
+    if sweep:
+        return [dict(p.get("sim_errors", {})) for p in resume.get("noise_sweep", [])] or [{} for _ in range(n_levels)]
+    return [dict(resume.get("sim_errors", {}))]
 
 
 def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels, sweep: bool,
@@ -228,15 +250,18 @@ def _table_noise(levels) -> float:
 
 
 def _result(method, mode, physics, trials, seed, levels, per_level, sweep: bool, t0: float,
-            complete: bool = True) -> dict:
-    """The JSON-ready result over the objects evaluated so far (``"complete": false`` while partial)."""
+            complete: bool = True, errors_level=None) -> dict:
+    """The JSON-ready result over the objects evaluated so far (``"complete": false`` while partial).
+    ``sim_errors``: per object, the trials that ended because the physics tripped a guard (counted as
+    failures; objects of a resumed result from before the count are missing)."""
     first = per_level[0]
+    errors_level = errors_level or [{} for _ in levels]
     out = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "per_object": first,
            "average": float(np.mean(list(first.values()))), "force_noise_n": _table_noise(levels), "seed": seed,
-           "wall_time_s": round(time.time() - t0, 1)}
+           "wall_time_s": round(time.time() - t0, 1), "sim_errors": errors_level[0]}
     if sweep:
-        out["noise_sweep"] = [{"force_noise_n": float(lv), "average": float(np.mean(list(p.values()))), "per_object": p}
-                              for lv, p in zip(levels, per_level)]
+        out["noise_sweep"] = [{"force_noise_n": float(lv), "average": float(np.mean(list(p.values()))), "per_object": p,
+                               "sim_errors": er} for lv, p, er in zip(levels, per_level, errors_level)]
     if not complete:
         out["complete"] = False
     return out

@@ -353,6 +353,18 @@ def test_evaluate_cli_writes_json_and_markdown(tmp_path):
     assert main(["--method", "checkpoint", "--objects", "cube"]) != 0  # no --checkpoint: a clear error
 
 
+def test_a_noise_sweep_reports_each_level_and_its_table_is_the_first():
+    from geodem_rl.evaluate import evaluate
+
+    res = evaluate("a2g", "tabletop", "cube", trials=2, num_envs=2, noise_levels=[0.0, 3.0], progress=False)
+    sweep = res["noise_sweep"]
+    assert [p["force_noise_n"] for p in sweep] == [0.0, 3.0] and res["force_noise_n"] == 0.0
+    assert res["per_object"] == sweep[0]["per_object"] and res["sim_errors"] == sweep[0]["sim_errors"]
+    for p in sweep:
+        assert p["per_object"]["cube"] in (0.0, 0.5, 1.0) and p["average"] == p["per_object"]["cube"]
+        assert p["sim_errors"]["cube"] in (0, 1, 2)
+
+
 def test_evaluate_resumes_a_partial_result(tmp_path):
     from geodem_rl.evaluate import main
 
@@ -369,10 +381,12 @@ def test_evaluate_resumes_a_partial_result(tmp_path):
                "force_noise_n": 0.2, "per_object": {"cube": 0.5}, "average": 0.5, "complete": False,
                "physics_version": geodem.PHYSICS_VERSION, "threshold_n": TABLETOP_THRESHOLD_N, "commit": "abc1234",
                **default_scene("tabletop")}
-    out.write_text(json.dumps(partial))
+    out.write_text(json.dumps(dict(partial, sim_errors={"cube": 1})))
     assert main(args + ["--resume"]) == 0
     res = json.loads(out.read_text())
     assert res["per_object"]["cube"] == 0.5 and res["per_object"]["ball"] in (0.0, 1.0) and "complete" not in res
+    # the trials a tripped guard ended: the kept object's count stays, the new one's is counted
+    assert res["sim_errors"]["cube"] == 1 and res["sim_errors"]["ball"] in (0, 1)
     # where it came from: the engine's physics version, the threshold, the commit (and the partial's)
     assert (res["physics_version"], res["threshold_n"]) == (geodem.PHYSICS_VERSION, TABLETOP_THRESHOLD_N)
     assert res["resumed_from_commit"] == "abc1234" and "commit" in res
@@ -513,6 +527,19 @@ def test_a_guard_tripped_in_one_grasp_spares_the_grasps_beside_it(table):
     assert extras["episode"]["sim_errors"].tolist() == [0.0, 1.0, 0.0]
     assert extras["success"].tolist() == [True, False, True]
     assert rew[0] > 790 and rew[2] > 790
+
+
+def test_evaluation_counts_the_trials_a_tripped_guard_ended(table):
+    """run_trials reports, per trial, whether the physics ended it (what the result JSONs count as
+    ``sim_errors``): env 1's finger starts inside its object, the others grasp as usual."""
+    from geodem_rl.evaluate import run_trials
+
+    table.reset()
+    x = table.scene.object_state()["x"][1]
+    table.scene.set_gripper([1], (x[0], x[1] - 0.0715, 0.015))  # the right finger inside the object
+    errors = []
+    ok = run_trials(table, lambda obs: torch.tensor([[1.0, 1, 1, 1]] * 3), 3, sim_errors=errors)
+    assert errors == [False, True, False] and not ok[1]
 
 
 def test_the_table_has_no_walls_and_its_workspace_ends_at_the_tables_edge(table):
