@@ -69,9 +69,10 @@ def _unpack_moments(saved: dict) -> dict:
     state = {}
     for k, s in opt["state"].items():
         s = {n: (t.to(torch.float32) if n in (*PACKED_MOMENTS, *DROPPED_MOMENTS) else t) for n, t in s.items()}
-        if "exp_avg_sq" in s:
+        kept = [t for n, t in s.items() if n in PACKED_MOMENTS]
+        if kept:  # a parameter Adam has stepped: its dropped moments come back as zeros of the same shape
             for n in DROPPED_MOMENTS:
-                s.setdefault(n, torch.zeros_like(s["exp_avg_sq"]))
+                s.setdefault(n, torch.zeros_like(kept[0]))
         state[k] = s
     return dict(saved, optimizer_state_dict=dict(opt, state=state))
 

@@ -169,9 +169,8 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
                             complete, errors_level), policy=label, **scene, **origin, **meshes, commit=commit,
                     **earlier)
 
-    kept = _resumable(resume, method, mode, physics, trials, seed, levels, noise_levels is not None,
-                      {**scene, **origin}, object_meshes)
-    kept_errors = _resumed_errors(resume, len(levels), noise_levels is not None)
+    kept, kept_errors = _resumable(resume, method, mode, physics, trials, seed, levels, noise_levels is not None,
+                                   {**scene, **origin}, object_meshes)
     for k, name in enumerate(names):
         if all(name in p for p in kept):
             for j, p in enumerate(kept):
@@ -203,21 +202,13 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     return result()
 
 
-def _resumed_errors(resume: dict | None, n_levels: int, sweep: bool) -> list[dict]:
-    """Per level, the guard-trip counts a partial result ``resume`` holds (empty where it has none)."""
-    if resume is None:
-        return [{} for _ in range(n_levels)]
-    if sweep:
-        return [dict(p.get("sim_errors", {})) for p in resume.get("noise_sweep", [])] or [{} for _ in range(n_levels)]
-    return [dict(resume.get("sim_errors", {}))]
-
-
 def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels, sweep: bool,
-               scene: dict, object_meshes=None) -> list[dict]:
-    """Per level, the objects' rates that a partial result ``resume`` already has (ValueError naming
-    the first setting that differs from this run's; user meshes compare by name, hash and mass)."""
+               scene: dict, object_meshes=None) -> tuple[list[dict], list[dict]]:
+    """Per level, the objects' rates that a partial result ``resume`` already has, and their guard-trip
+    counts (empty where it has none); ValueError naming the first setting that differs from this run's
+    (user meshes compare by name, hash and mass)."""
     if resume is None:
-        return [dict() for _ in levels]
+        return [dict() for _ in levels], [dict() for _ in levels]
     from .user_objects import identity
 
     if identity(resume.get("object_meshes")) != identity(object_meshes):
@@ -234,12 +225,13 @@ def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels,
         have = [float(p["force_noise_n"]) for p in resume.get("noise_sweep", [])]
         if have != [float(lv) for lv in levels]:
             raise ValueError(f"resume: noise levels {have} in the partial result, but this run has {list(levels)}")
-        return [dict(p["per_object"]) for p in resume["noise_sweep"]]
+        return ([dict(p["per_object"]) for p in resume["noise_sweep"]],
+                [dict(p.get("sim_errors", {})) for p in resume["noise_sweep"]])
     noise = _table_noise(levels)
     if "noise_sweep" in resume or resume.get("force_noise_n") != noise:
         raise ValueError(f"resume: the partial result was measured at other force noise (this run: {noise:g} N, "
                          f"no sweep)")
-    return [dict(resume["per_object"])]
+    return [dict(resume["per_object"])], [dict(resume.get("sim_errors", {}))]
 
 
 def _table_noise(levels) -> float:
