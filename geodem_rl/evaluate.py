@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from dataclasses import replace
@@ -151,6 +152,12 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     names = parse_objects(objects)
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise ValueError(f"trials = {trials!r} is out of range: allowed an integer >= 1")
+    if noise_levels is not None:
+        bad = [v for v in noise_levels if isinstance(v, bool) or not isinstance(v, (int, float))
+               or not math.isfinite(v) or v < 0]
+        if not list(noise_levels) or bad:
+            raise ValueError(f"noise_levels = {list(noise_levels)!r} is out of range: allowed one or more finite "
+                             "force-noise half-widths >= 0 (N)")
     levels = list(noise_levels) if noise_levels is not None else [force_noise_n]
     per_level = [dict() for _ in levels]
     errors_level = [dict() for _ in levels]  # per object: trials ended by a tripped guard
@@ -310,6 +317,8 @@ def main(argv=None) -> int:
     ap.add_argument("--force-noise", type=float, default=None, help="half-width of the uniform force noise, N "
                                                                     "(default 0.2, the training noise)")
     ap.add_argument("--noise-sweep", action="store_true", help="force noise 0, 0.5, 1, 2, 3 N; writes a PNG plot")
+    ap.add_argument("--noise-levels", type=float, nargs="+", default=None, metavar="N",
+                    help="a sweep at these force-noise half-widths instead (N, each >= 0; the table is the first)")
     ap.add_argument("--plot", default=None,
                     help="PNG path of the sweep plot (default next to --json, or noise_sweep.png)")
     ap.add_argument("--physics", choices=["paper", "fast"], default="fast")
@@ -325,6 +334,9 @@ def main(argv=None) -> int:
                                                           "build): its objects are kept, the rest are run")
     args = ap.parse_args(argv)
     try:
+        if args.noise_sweep and args.noise_levels is not None:
+            raise ValueError("--noise-sweep and --noise-levels: give one (--noise-sweep is --noise-levels 0 0.5 1 2 3)")
+        levels = NOISE_SWEEP_N if args.noise_sweep else args.noise_levels
         resume = None
         if args.resume:
             if not args.json_path or not Path(args.json_path).exists():
@@ -337,7 +349,7 @@ def main(argv=None) -> int:
 
         geodem.init()
         res = evaluate(args.method, args.mode, objects, args.trials, args.force_noise, args.physics, args.seed,
-                       args.num_envs, args.checkpoint, NOISE_SWEEP_N if args.noise_sweep else None, args.beads,
+                       args.num_envs, args.checkpoint, levels, args.beads,
                        watch=Watch(args.replay, args.live) if (args.replay or args.live) else None,
                        on_object=(lambda part: _write_json(args.json_path, part)) if args.json_path else None,
                        resume=resume, object_meshes=records, **scene_options(args, args.mode))

@@ -365,6 +365,18 @@ def test_a_noise_sweep_reports_each_level_and_its_table_is_the_first():
         assert p["sim_errors"]["cube"] in (0, 1, 2)
 
 
+def test_noise_levels_out_of_range_or_beside_the_sweep_are_refused(capsys):
+    from geodem_rl.evaluate import evaluate, main
+
+    for levels in ([], [1.0, -0.5], [float("nan")]):
+        with pytest.raises(ValueError, match="noise_levels"):
+            evaluate("a2g", "tabletop", "cube", trials=1, noise_levels=levels, progress=False)
+    assert main(["--objects", "cube", "--trials", "1", "--noise-levels", "2", "-1"]) == 2
+    assert "noise_levels" in capsys.readouterr().err
+    assert main(["--objects", "cube", "--trials", "1", "--noise-sweep", "--noise-levels", "5"]) == 2
+    assert "--noise-levels" in capsys.readouterr().err
+
+
 def test_evaluate_resumes_a_partial_result(tmp_path):
     from geodem_rl.evaluate import main
 
