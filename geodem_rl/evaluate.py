@@ -135,7 +135,8 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     with the result so far (``"complete": false``), so that a long run leaves its figures behind.
     The result also records ``physics_version``, ``threshold_n`` (the task's force threshold, N),
     ``beads`` (granular) and ``commit`` (:mod:`geodem_rl.provenance`).
-    ``resume``: such a partial result of the same settings, physics version, threshold and bed; its
+    A checkpoint's result also records ``actor_sha256`` (:func:`geodem_rl.policy.actor_digest`).
+    ``resume``: such a partial result of the same settings, physics version, threshold, bed and policy weights; its
     objects are kept, not re-run (each object's trials are seeded by its place in the list, so the
     rest come out as in one run).
     ``pose`` / ``object_rolling_friction`` / ``travel_speed_m_s`` / ``closing_speed_m_s``: the scene
@@ -168,16 +169,17 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     # results of another bed, physics version or force threshold do not mix: resume compares them too
     origin = {**({"beads": beads} if mode == "granular" else {}), **provenance(mode, physics)}
     commit = origin.pop("commit")
+    weights = _actor_weights(method, checkpoint)
     earlier = {"resumed_from_commit": resume.get("commit")} if resume is not None else {}
     meshes = {"object_meshes": [dict(r) for r in object_meshes]} if object_meshes else {}
 
     def result(complete: bool = True) -> dict:
         return dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
-                            complete, errors_level), policy=label, **scene, **origin, **meshes, commit=commit,
-                    **earlier)
+                            complete, errors_level), policy=label, **weights, **scene, **origin, **meshes,
+                    commit=commit, **earlier)
 
     kept, kept_errors = _resumable(resume, method, mode, physics, trials, seed, levels, noise_levels is not None,
-                                   {**scene, **origin}, object_meshes)
+                                   {**scene, **origin}, object_meshes, weights)
     for k, name in enumerate(names):
         if all(name in p for p in kept):
             for j, p in enumerate(kept):
@@ -209,8 +211,18 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     return result()
 
 
+def _actor_weights(method: str, checkpoint: str | None) -> dict:
+    """``{"actor_sha256": digest}`` of a checkpoint's actor weights (:func:`geodem_rl.policy.actor_digest`)
+    for ``--method checkpoint``; empty for the heuristics."""
+    if method != "checkpoint" or not checkpoint:
+        return {}
+    from .policy import actor_digest
+
+    return {"actor_sha256": actor_digest(checkpoint)}
+
+
 def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels, sweep: bool,
-               scene: dict, object_meshes=None) -> tuple[list[dict], list[dict]]:
+               scene: dict, object_meshes=None, weights: dict | None = None) -> tuple[list[dict], list[dict]]:
     """Per level, the objects' rates that a partial result ``resume`` already has, and their guard-trip
     counts (empty where it has none); ValueError naming the first setting that differs from this run's
     (user meshes compare by name, hash and mass)."""
@@ -221,6 +233,10 @@ def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels,
     if identity(resume.get("object_meshes")) != identity(object_meshes):
         raise ValueError(f"resume: object meshes {identity(resume.get('object_meshes'))} in the partial result, "
                          f"but this run has {identity(object_meshes)} (name, hash, mass)")
+    for key, value in (weights or {}).items():  # partials written before the digest are taken as they are
+        if key in resume and resume[key] != value:
+            raise ValueError(f"resume: {key} = {resume[key]!r} in the partial result, but this run's checkpoint has "
+                             f"{value!r} (another policy)")
     want = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "seed": seed, **scene}
     from .config import scene_record
 

@@ -32,7 +32,8 @@ HIDDEN_DIMS = (256, 256, 256, 256)  # + the output layer = 5 linear layers
 GRASP_PROB = 0.1  # initial probability of G = 1 per step (an untrained policy pushes ~10 steps first)
 
 __all__ = ["NVEC", "HIDDEN_DIMS", "MultiCategorical", "ArctanMLPModel", "Arctan", "actor_cfg", "critic_cfg",
-           "mirror_observations", "mirror_actions", "mirror_augment", "build_model", "load_policy", "export_policy"]
+           "mirror_observations", "mirror_actions", "mirror_augment", "build_model", "load_policy", "export_policy",
+           "actor_digest"]
 
 
 class Arctan(nn.Module):
@@ -260,6 +261,19 @@ def load_policy(path: str, env=None) -> _Deterministic:
     if env is not None and getattr(env, "num_obs", obs_dim) != obs_dim:
         raise ValueError(f"checkpoint {path} expects {obs_dim} observations; the env gives {env.num_obs}")
     return _Deterministic(_actor(saved), str(infos.get("preset") or "checkpoint"))
+
+
+def actor_digest(path: str) -> str:
+    """The first 16 hex digits of a SHA-256 over the actor's weights (observation normaliser included)
+    in a checkpoint or its export: the same for both, whatever optimiser state the file carries."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for key, t in sorted(_read_checkpoint(path)["actor_state_dict"].items()):
+        t = t.detach().cpu().contiguous()
+        h.update(f"{key}:{t.dtype}:{tuple(t.shape)}".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()[:16]
 
 
 def export_policy(src: str, dst: str) -> dict:

@@ -4,6 +4,7 @@ resets, the gymnasium view, a scripted grasp on the table, baselines and the eva
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -419,6 +420,21 @@ def test_evaluate_resumes_a_partial_result(tmp_path):
     out.write_text(json.dumps(scene_free))
     assert main(args + ["--resume"]) == 2  # written before results recorded the scene: the plain scene, not this
     assert main(args[:-2] + ["--resume"]) == 2  # nothing to resume from
+
+
+def test_a_checkpoint_result_names_its_weights_and_resumes_only_with_them(tmp_path, capsys):
+    from geodem_rl.evaluate import main
+    from geodem_rl.policy import actor_digest, export_policy
+
+    policies = Path(__file__).resolve().parents[2] / "docs" / "policies"
+    s0, s1 = (str(policies / f"geotact_tabletop_review_slow_reward_scale_s{k}.pt") for k in (0, 1))
+    export_policy(s0, str(tmp_path / "e.pt"))
+    assert actor_digest(str(tmp_path / "e.pt")) == actor_digest(s0) != actor_digest(s1)
+    out = tmp_path / "r.json"
+    out.write_text(json.dumps({"method": "checkpoint", "actor_sha256": actor_digest(s1), "complete": False}))
+    assert main(["--method", "checkpoint", "--checkpoint", s0, "--objects", "cube", "--trials", "1",
+                 "--json", str(out), "--resume"]) == 2  # another policy's partial: refused, naming the field
+    assert "actor_sha256" in capsys.readouterr().err
 
 
 def test_scene_options_stand_the_can_on_its_end_and_resist_its_rolling():
