@@ -87,6 +87,7 @@ class RetrievalEnv(VecEnv):
         self.total_misses = 0
         self.sim_errors_total = 0  # episodes ended by a tripped guard (see step)
         self.episodes_started = torch.zeros(self.num_envs, dtype=torch.long)
+        self._bed_plan: list[list[int]] | None = None  # granular: planned bank beds per env (plan_beds)
         self.auto_reset = True  # finished envs start their next episode inside step() (rsl-rl's contract)
         self.on_episode_end = None  # optional callback(env_ids) before finished envs are reset (viewers)
         # granular: the state at the end of each bank bed's approach (None: that bed's approach
@@ -324,8 +325,12 @@ class RetrievalEnv(VecEnv):
         self.episodes_started[e] += 1
         if cfg.mode == "granular":
             n_obj = len(cfg.objects)
-            beds = [b for b in range(sc.bank_size) if b % n_obj == k]
-            sc.reset([e], beds=[int(self._rng.choice(beds))])
+            plan = self._bed_plan[e] if self._bed_plan is not None else None
+            if plan:  # the bed decides the object: bed b holds object b mod n_obj
+                bed = plan.pop(0)
+            else:
+                bed = int(self._rng.choice([b for b in range(sc.bank_size) if b % n_obj == k]))
+            sc.reset([e], beds=[bed])
             if not sc.config.bed.gripper_inserted:  # start just above the bed, then descend
                 st = sc.gripper_state()
                 x = sc.bead_positions()[e]
@@ -452,6 +457,23 @@ class RetrievalEnv(VecEnv):
         """Envs where ``mask`` is true ignore their actions and do not simulate (rewards 0, never
         done) until unpaused — for evaluations that need exactly N episodes per env."""
         self.paused = torch.as_tensor(mask, dtype=torch.bool).clone()
+
+    def plan_beds(self, plan) -> None:
+        """Granular: the bank beds of the next episodes. ``plan[e]`` (a sequence of bank-bed indices,
+        each in [0, bank size)) is used in order by env e's next episode starts, a re-draw after a
+        missed approach included; once it is used up, env e draws its beds at random again. An
+        evaluation gives each trial its own bed this way (:func:`geodem_rl.evaluate.bed_plan`)."""
+        if self.cfg.mode != "granular":
+            raise ConfigError("plan: beds are planned in granular mode only (this task is tabletop)")
+        plan = [list(p) for p in plan]
+        n = self.scene.bank_size
+        if len(plan) != self.num_envs:
+            raise ConfigError(f"plan = {len(plan)} sequences is out of range: allowed one per env ({self.num_envs})")
+        for p in plan:
+            for b in p:
+                if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or not 0 <= b < n:
+                    raise ConfigError(f"plan: bed {b!r} is out of range: allowed an integer in [0, {n})")
+        self._bed_plan = [[int(b) for b in p] for p in plan]
 
     def seed(self, seed: int) -> None:
         """Re-seed the task's generators (object and bed draws, layouts, noise)."""

@@ -7,8 +7,12 @@
 
 Trials of one object are batched over ``--num-envs`` envs, each env running an equal share of them
 (envs that finished their share wait), so the table does not depend on which env finished first.
-Trial seeds: object k of the list uses seed ``--seed`` + 1000 k. On failure the command exits non-zero
-with the reason on stderr.
+Trial seeds: object k of the list uses seed ``--seed`` + 1000 k. In granular media each trial has its
+own settled bed: object k's bank holds ``--trials`` beds (seed ``--seed`` + 1000 k), and trial i runs on
+bed i (:func:`bed_plan`), for every method alike. A granular start is a function of its bed alone, so
+trials that shared a bed would repeat one trial. The result keeps each trial's outcome in bed order
+(``outcomes``), from which paired differences between methods follow. On failure the command exits
+non-zero with the reason on stderr.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-__all__ = ["evaluate", "run_trials", "markdown_table", "main", "NOISE_SWEEP_N", "Watch"]
+__all__ = ["evaluate", "run_trials", "bed_plan", "markdown_table", "main", "NOISE_SWEEP_N", "Watch"]
 
 NOISE_SWEEP_N = (0.0, 0.5, 1.0, 2.0, 3.0)
 
@@ -86,15 +90,30 @@ class Watch:
             self.view.close()
 
 
+def _shares(trials: int, n: int) -> np.ndarray:
+    """Trials per env when ``trials`` are shared out over ``n`` envs (equal shares, env e first)."""
+    return np.array([trials // n + (1 if e < trials % n else 0) for e in range(n)])
+
+
+def bed_plan(trials: int, n: int) -> list[list[int]]:
+    """The bank beds of ``trials`` granular trials over ``n`` envs (``RetrievalEnv.plan_beds``): env e
+    runs its share of the trials on the next beds in turn, so that :func:`run_trials`' env-major
+    order is bed order and trial i runs on bed i."""
+    ends = np.cumsum(_shares(trials, n))
+    return [list(range(end - share, end)) for end, share in zip(ends.tolist(), _shares(trials, n).tolist())]
+
+
 def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = None,
-               sim_errors: list | None = None) -> np.ndarray:
+               sim_errors: list | None = None, beds: list | None = None) -> np.ndarray:
     """Run ``trials`` episodes over the env's envs (equal shares, env e first); returns success per
     trial (bool array, env-major order). ``sim_errors``: a list that receives, in the same order,
-    whether each trial ended because the physics tripped a guard (a failure)."""
+    whether each trial ended because the physics tripped a guard (a failure); ``beds`` (granular):
+    one that receives each trial's bank bed."""
     n = env.num_envs
-    share = np.array([trials // n + (1 if e < trials % n else 0) for e in range(n)])
+    share = _shares(trials, n)
     results = [[] for _ in range(n)]
     errors = [[] for _ in range(n)]
+    on_bed = [[] for _ in range(n)]
     env.set_paused(torch.from_numpy(share == 0))
     if hasattr(policy, "reset"):
         policy.reset(torch.ones(n, dtype=torch.bool))
@@ -104,6 +123,7 @@ def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = No
     while any(len(r) < s for r, s in zip(results, share)):
         with torch.no_grad():
             actions = policy(obs)
+        started_on = env.scene.bed_index.copy() if beds is not None else None  # done envs reset inside step
         obs_td, _, done, extras = env.step(actions)
         if watch is not None:
             watch.step(env)
@@ -111,6 +131,8 @@ def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = No
         for i, e in enumerate(torch.nonzero(done).flatten().tolist()):
             results[e].append(bool(extras["success"][e]))
             errors[e].append(bool(extras["episode"]["sim_errors"][i]))
+            if started_on is not None:
+                on_bed[e].append(int(started_on[e]))
             if progress is not None:
                 progress.update(1)
         if hasattr(policy, "reset"):
@@ -119,6 +141,8 @@ def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = No
     env.set_paused(torch.zeros(n, dtype=torch.bool))
     if sim_errors is not None:
         sim_errors.extend(x for r in errors for x in r)
+    if beds is not None:
+        beds.extend(x for r in on_bed for x in r)
     return np.array([x for r in results for x in r], dtype=bool)
 
 
@@ -134,7 +158,10 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     itself is at the first level). ``on_object(partial)`` is called after each object but the last
     with the result so far (``"complete": false``), so that a long run leaves its figures behind.
     The result also records ``physics_version``, ``threshold_n`` (the task's force threshold, N),
-    ``beads`` (granular) and ``commit`` (:mod:`geodem_rl.provenance`).
+    ``beads`` and ``beds_per_object`` (granular: the bank holds one bed per trial) and ``commit``
+    (:mod:`geodem_rl.provenance`), and per object ``outcomes``: each trial's success ("1") or not
+    ("0") in trial order — granular trial i ran on bed i (:func:`bed_plan`; ``trial_beds`` lists the
+    beds where a missed approach re-drew one).
     A checkpoint's result also records ``actor_sha256`` (:func:`geodem_rl.policy.actor_digest`).
     ``resume``: such a partial result of the same settings, physics version, threshold, bed and policy weights; its
     objects are kept, not re-run (each object's trials are seeded by its place in the list, so the
@@ -162,34 +189,43 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     levels = list(noise_levels) if noise_levels is not None else [force_noise_n]
     per_level = [dict() for _ in levels]
     errors_level = [dict() for _ in levels]  # per object: trials ended by a tripped guard
+    outcomes_level = [dict() for _ in levels]  # per object: each trial's success, "0"/"1" in trial order
+    off_plan: dict[str, list[int]] = {}  # granular objects where a re-draw left a trial off its planned bed
     t0 = time.time()
     bar = tqdm(total=len(names) * trials * len(levels), desc=f"{method} {mode}", unit="ep", disable=not progress)
     label = method
     scene = default_scene(mode, pose, object_rolling_friction, travel_speed_m_s, closing_speed_m_s)
     # results of another bed, physics version or force threshold do not mix: resume compares them too
-    origin = {**({"beads": beads} if mode == "granular" else {}), **provenance(mode, physics)}
+    granular = mode == "granular"
+    origin = {**({"beads": beads, "beds_per_object": trials} if granular else {}), **provenance(mode, physics)}
     commit = origin.pop("commit")
     weights = _actor_weights(method, checkpoint)
     earlier = {"resumed_from_commit": resume.get("commit")} if resume is not None else {}
     meshes = {"object_meshes": [dict(r) for r in object_meshes]} if object_meshes else {}
 
     def result(complete: bool = True) -> dict:
-        return dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
-                            complete, errors_level), policy=label, **weights, **scene, **origin, **meshes,
-                    commit=commit, **earlier)
+        out = dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
+                           complete, errors_level, outcomes_level), policy=label, **weights, **scene, **origin,
+                   **meshes, commit=commit, **earlier)
+        return dict(out, trial_beds=dict(off_plan)) if off_plan else out
 
-    kept, kept_errors = _resumable(resume, method, mode, physics, trials, seed, levels, noise_levels is not None,
-                                   {**scene, **origin}, object_meshes, weights)
+    kept, kept_errors, kept_outcomes = _resumable(resume, method, mode, physics, trials, seed, levels,
+                                                  noise_levels is not None, {**scene, **origin}, object_meshes, weights)
+    earlier_beds = (resume or {}).get("trial_beds", {})
+    off_plan.update({k: v for k, v in earlier_beds.items() if all(k.split("@")[0] in p for p in kept)})
     for k, name in enumerate(names):
         if all(name in p for p in kept):
             for j, p in enumerate(kept):
                 per_level[j][name] = p[name]
                 if name in kept_errors[j]:
                     errors_level[j][name] = kept_errors[j][name]
+                if name in kept_outcomes[j]:
+                    outcomes_level[j][name] = kept_outcomes[j][name]
             bar.update(trials * len(levels))
             continue
         cfg = TaskConfig(mode=mode, objects=(name,), num_envs=min(num_envs, trials), seed=seed + 1000 * k,
-                         physics=physics, beads=beads, **scene_fields(**scene))
+                         physics=physics, beads=beads, **({"beds_per_object": trials} if granular else {}),
+                         **scene_fields(**scene))
         env = RetrievalEnv(cfg, progress=progress)
         policy = _policy(method, env, checkpoint)
         label = getattr(policy, "name", method)
@@ -197,12 +233,18 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
             if level is not None:
                 env.cfg = replace(env.cfg, force_noise_n=float(level))
             env.seed(cfg.seed)
+            if granular:
+                env.plan_beds(bed_plan(trials, env.num_envs))
             env.reset()
             bar.set_postfix_str(f"{name}" + (f" noise {level:g} N" if level is not None else ""))
             first = watch if (k == 0 and j == 0) else None
-            errs = []
-            per_level[j][name] = float(run_trials(env, policy, trials, bar, first, sim_errors=errs).mean())
+            errs, beds = [], ([] if granular else None)
+            won = run_trials(env, policy, trials, bar, first, sim_errors=errs, beds=beds)
+            per_level[j][name] = float(won.mean())
             errors_level[j][name] = int(sum(errs))
+            outcomes_level[j][name] = "".join("1" if w else "0" for w in won)
+            if granular and beds != list(range(trials)):
+                off_plan[name if len(levels) == 1 else f"{name}@{level:g}"] = beds
             if first is not None:
                 first.finish()
         if on_object is not None and k < len(names) - 1:
@@ -222,12 +264,12 @@ def _actor_weights(method: str, checkpoint: str | None) -> dict:
 
 
 def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels, sweep: bool,
-               scene: dict, object_meshes=None, weights: dict | None = None) -> tuple[list[dict], list[dict]]:
-    """Per level, the objects' rates that a partial result ``resume`` already has, and their guard-trip
-    counts (empty where it has none); ValueError naming the first setting that differs from this run's
-    (user meshes compare by name, hash and mass)."""
+               scene: dict, object_meshes=None, weights: dict | None = None) -> tuple[list, list, list]:
+    """Per level, the objects' rates that a partial result ``resume`` already has, their guard-trip
+    counts and their trials' outcomes (empty where it has none); ValueError naming the first setting
+    that differs from this run's (user meshes compare by name, hash and mass)."""
     if resume is None:
-        return [dict() for _ in levels], [dict() for _ in levels]
+        return [dict() for _ in levels], [dict() for _ in levels], [dict() for _ in levels]
     from .user_objects import identity
 
     if identity(resume.get("object_meshes")) != identity(object_meshes):
@@ -240,7 +282,9 @@ def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels,
     want = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "seed": seed, **scene}
     from .config import scene_record
 
-    older = scene_record()  # results written before the scene options: the reference scene
+    # results written before the scene options: the reference scene; granular results before one bed
+    # per trial drew their trials from a bank of 8 beds per object
+    older = {**scene_record(), **({"beds_per_object": 8} if mode == "granular" else {})}
     for key, value in want.items():
         if resume.get(key, older.get(key)) != value:
             raise ValueError(f"resume: {key} = {resume.get(key)!r} in the partial result, but this run has {value!r}")
@@ -249,12 +293,13 @@ def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels,
         if have != [float(lv) for lv in levels]:
             raise ValueError(f"resume: noise levels {have} in the partial result, but this run has {list(levels)}")
         return ([dict(p["per_object"]) for p in resume["noise_sweep"]],
-                [dict(p.get("sim_errors", {})) for p in resume["noise_sweep"]])
+                [dict(p.get("sim_errors", {})) for p in resume["noise_sweep"]],
+                [dict(p.get("outcomes", {})) for p in resume["noise_sweep"]])
     noise = _table_noise(levels)
     if "noise_sweep" in resume or resume.get("force_noise_n") != noise:
         raise ValueError(f"resume: the partial result was measured at other force noise (this run: {noise:g} N, "
                          f"no sweep)")
-    return [dict(resume["per_object"])], [dict(resume.get("sim_errors", {}))]
+    return [dict(resume["per_object"])], [dict(resume.get("sim_errors", {}))], [dict(resume.get("outcomes", {}))]
 
 
 def _table_noise(levels) -> float:
@@ -265,18 +310,20 @@ def _table_noise(levels) -> float:
 
 
 def _result(method, mode, physics, trials, seed, levels, per_level, sweep: bool, t0: float,
-            complete: bool = True, errors_level=None) -> dict:
+            complete: bool = True, errors_level=None, outcomes_level=None) -> dict:
     """The JSON-ready result over the objects evaluated so far (``"complete": false`` while partial).
     ``sim_errors``: per object, the trials that ended because the physics tripped a guard (counted as
     failures; objects of a resumed result from before the count are missing)."""
     first = per_level[0]
     errors_level = errors_level or [{} for _ in levels]
+    outcomes_level = outcomes_level or [{} for _ in levels]
     out = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "per_object": first,
            "average": float(np.mean(list(first.values()))), "force_noise_n": _table_noise(levels), "seed": seed,
-           "wall_time_s": round(time.time() - t0, 1), "sim_errors": errors_level[0]}
+           "wall_time_s": round(time.time() - t0, 1), "sim_errors": errors_level[0], "outcomes": outcomes_level[0]}
     if sweep:
         out["noise_sweep"] = [{"force_noise_n": float(lv), "average": float(np.mean(list(p.values()))), "per_object": p,
-                               "sim_errors": er} for lv, p, er in zip(levels, per_level, errors_level)]
+                               "sim_errors": er, "outcomes": oc}
+                              for lv, p, er, oc in zip(levels, per_level, errors_level, outcomes_level)]
     if not complete:
         out["complete"] = False
     return out

@@ -348,6 +348,7 @@ def test_evaluate_cli_writes_json_and_markdown(tmp_path):
     assert set(res["per_object"]) == {"cube"}
     rate = res["per_object"]["cube"]
     assert rate in (0.0, 0.5, 1.0) and res["average"] == rate  # 2 trials; one object: its rate is the average
+    assert len(res["outcomes"]["cube"]) == 2 and res["outcomes"]["cube"].count("1") / 2 == rate  # trial by trial
     # no scene option given: the table's default scene, recorded as such
     assert (res["pose"], res["object_rolling_friction"], res["travel_speed_m_s"]) == ("largest-face", 0.1, 0.1)
     assert f"| a2g | {rate:.2f} | {rate:.2f} |" in md.read_text()  # the table shows the JSON's figures
@@ -364,6 +365,7 @@ def test_a_noise_sweep_reports_each_level_and_its_table_is_the_first():
     for p in sweep:
         assert p["per_object"]["cube"] in (0.0, 0.5, 1.0) and p["average"] == p["per_object"]["cube"]
         assert p["sim_errors"]["cube"] in (0, 1, 2)
+        assert p["outcomes"]["cube"].count("1") / 2 == p["per_object"]["cube"]
 
 
 def test_noise_levels_out_of_range_or_beside_the_sweep_are_refused(capsys):

@@ -1,0 +1,76 @@
+"""Granular evaluation: each trial runs on its own bank bed. A granular episode's start is a function of
+its bed alone (the bed holds the object and the inserted gripper), so trials that shared a bed would
+repeat one trial rather than sample the scene."""
+
+import numpy as np
+import pytest
+import torch
+
+from geodem.errors import ConfigError
+from geodem_rl.config import TaskConfig, default_scene
+from geodem_rl.env import RetrievalEnv
+from geodem_rl.evaluate import bed_plan, evaluate, run_trials
+from geodem_rl.provenance import provenance
+
+NOOP = [1.0, 1.0, 1.0, 0.0]
+
+
+def test_the_plan_gives_trial_i_bed_i_in_the_env_major_order_of_run_trials():
+    assert bed_plan(3, 2) == [[0, 1], [2]]  # env 0 runs trials 0 and 1, env 1 trial 2
+    assert bed_plan(5, 2) == [[0, 1, 2], [3, 4]]
+    assert bed_plan(4, 4) == [[0], [1], [2], [3]]
+    assert sorted(b for p in bed_plan(50, 10) for b in p) == list(range(50))
+
+
+def test_a_granular_partial_drawn_from_the_old_shared_bank_is_not_resumed():
+    # results written before one bed per trial drew every trial from a bank of 8 beds per object
+    scene = default_scene("granular")
+    origin = {k: v for k, v in provenance("granular", "fast").items() if k != "commit"}
+    partial = {"method": "a2g", "mode": "granular", "physics": "fast", "trials_per_object": 50, "seed": 0,
+               "force_noise_n": 0.2, "per_object": {"cube": 0.5}, "average": 0.5, "complete": False,
+               "beads": 4000, **scene, **origin}
+    with pytest.raises(ValueError, match="beds_per_object = None in the partial result, but this run has 50"):
+        evaluate("a2g", "granular", ["cube", "ball"], 50, resume=partial, progress=False)
+
+
+@pytest.fixture(scope="module")
+def shallow():
+    # a shallow bed (1000 beads) keeps the bank cheap, with a threshold its approach reaches; episodes
+    # end by their 1-step time limit
+    cfg = TaskConfig(mode="granular", objects=("cube",), num_envs=2, seed=7, beads=1000, beds_per_object=3,
+                     max_episode_steps=1, force_threshold_n=1.0)
+    return RetrievalEnv(cfg, progress=False)
+
+
+def test_each_trial_of_a_planned_evaluation_starts_on_its_own_bed(shallow):
+    env = shallow
+    env.seed(7)
+    env.plan_beds(bed_plan(3, env.num_envs))
+    env.reset()  # as evaluate does: the plan starts with the next episode
+    starts = []
+
+    def noop(obs):
+        starts.append(env.scene.object_state()["x"].copy())
+        return torch.tensor([NOOP] * env.num_envs)
+
+    beds = []
+    won = run_trials(env, noop, 3, beds=beds)
+    assert beds == [0, 1, 2] and won.shape == (3,)
+    # the three trials began from three different beds: env 0's two episodes and env 1's differ
+    first, second = starts[0], starts[1]
+    assert not np.array_equal(first[0], first[1]) and not np.array_equal(first[0], second[0])
+    # unplanned (training): beds are drawn at random from the bank, as before
+    env.seed(7)
+    env.reset()
+    assert set(env.scene.bed_index.tolist()) <= {0, 1, 2}
+
+
+def test_a_bed_plan_is_checked(shallow):
+    with pytest.raises(ConfigError, match=r"plan: bed 3 is out of range: allowed an integer in \[0, 3\)"):
+        shallow.plan_beds([[0], [3]])
+    with pytest.raises(ConfigError, match="plan = 1 sequences is out of range: allowed one per env"):
+        shallow.plan_beds([[0]])
+    table = RetrievalEnv(TaskConfig(mode="tabletop", objects=("cube",), num_envs=1, seed=0), progress=False)
+    with pytest.raises(ConfigError, match="granular mode only"):
+        table.plan_beds([[0]])
+
