@@ -218,8 +218,10 @@ def _runner_class():
 def _task_config(phase: Phase, args, seed: int, privileged_critic: bool = False, draw_seed: int | None = None):
     from .config import TaskConfig, parse_objects, scene_fields, scene_options
 
+    beds = getattr(args, "beds_per_object", None)  # None (runs from before the option): the task's 8
     return TaskConfig(mode=phase.name, objects=parse_objects(args.objects), num_envs=phase.num_envs, seed=seed,
                       draw_seed=draw_seed, physics=args.physics, beads=args.beads, privileged_critic=privileged_critic,
+                      **({"beds_per_object": int(beds)} if beds is not None else {}),
                       **scene_fields(**scene_options(args, phase.name)))
 
 
@@ -426,6 +428,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="seed of the scene, the bed bank, the task and torch (default 0)")
     ap.add_argument("--physics", choices=["paper", "fast"], default=None, help="physics preset (default fast)")
     ap.add_argument("--beads", type=int, default=None, help=f"beads per env in granular media (default {_d('beads')})")
+    ap.add_argument("--beds-per-object", type=int, default=None,
+                    help="settled beds banked per object in granular media (default 8): a granular episode "
+                         "starts as its bed dictates, so the bank is the set of starts a run trains on")
     add_scene_arguments(ap)
     ap.add_argument("--run-dir", default=None,
                     help=f"where checkpoints, episodes.csv and run.json go (default {_d('run_dir', 'runs/PRESET')})")

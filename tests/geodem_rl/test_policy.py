@@ -398,3 +398,23 @@ def test_the_action_classes_are_defined_once():
 
     assert NVEC is sensing.ACTION_NVEC is env.ACTION_NVEC is gym_env.ACTION_NVEC
     assert sensing.ENTRY == 12 + len(NVEC)  # two fingers' point and force, then the previous action
+
+
+def test_a_training_runs_bed_bank_size_is_an_option_it_keeps_on_resume(capsys, tmp_path):
+    """`--beds-per-object` sizes the granular bank a run trains on (its starts); run.json keeps it, and
+    runs from before the option resume with the task's 8."""
+    from geodem_rl.config import TaskConfig, scene_config
+    from geodem_rl.train import _task_config, main, parse_args, plan
+
+    args = parse_args(["--preset", "geotact-granular", "--beds-per-object", "32", "--objects", "cube,ball"])
+    cfg = _task_config(plan(args)[0], args, args.seed)
+    assert cfg.beds_per_object == 32 and scene_config(cfg).bed.bank_size == 64
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "run.json").write_text(json.dumps({"preset": "geotact-granular", "objects": "cube", "beds_per_object": 24}))
+    assert parse_args(["--run-dir", str(run), "--resume"]).beds_per_object == 24
+    (run / "run.json").write_text(json.dumps({"preset": "geotact-granular", "objects": "cube"}))
+    old = parse_args(["--run-dir", str(run), "--resume"])
+    assert _task_config(plan(old)[0], old, 0).beds_per_object == TaskConfig().beds_per_object == 8
+    assert main(["--preset", "geotact-granular", "--objects", "cube", "--beds-per-object", "0"]) == 2
+    assert "beds_per_object = 0 is out of range: allowed an integer >= 1" in capsys.readouterr().err
