@@ -128,7 +128,7 @@ def test_a_mesh_training_run_records_its_meshes_and_resumes_with_them(tmp_path, 
 # ---- the acceptance runs, small (granular: a bank of 8 settled beds with the mesh buried) ----
 
 
-@pytest.mark.slow  # a granular bank of 8 beds (1500 beads each), an evaluation and a training iteration: ~3 min
+@pytest.mark.slow  # granular banks of 1 bed (the evaluation: one per trial) and 8 (training), 1500 beads each
 def test_granular_evaluation_and_training_on_a_mesh(tmp_path):
     from geodem_rl.evaluate import main as evaluate_main
     from geodem_rl.train import main as train_main
@@ -142,7 +142,7 @@ def test_granular_evaluation_and_training_on_a_mesh(tmp_path):
     record = {"name": "part", "path": m, "mass_kg": 0.2, "hash": shapes.shape_hash(shapes.get("part"))}
     assert res["object_meshes"] == [record] and set(res["per_object"]) == {"part"}
     assert res["per_object"]["part"] in (0.0, 1.0)
-    # training on the same scene reuses the evaluation's bank
+    # training on the same scene (its own bank of 8 beds per object)
     run = tmp_path / "run"
     assert train_main(["--preset", "geotact-granular", "--iterations", "1", "--num-envs", "2", *small,
                        "--object-mesh", m, "--object-mass", "0.2", "--run-dir", str(run),
