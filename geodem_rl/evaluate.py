@@ -28,7 +28,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-__all__ = ["evaluate", "run_trials", "bed_plan", "markdown_table", "main", "NOISE_SWEEP_N", "Watch"]
+__all__ = ["evaluate", "run_trials", "bed_plan", "paired_difference", "markdown_table", "main", "NOISE_SWEEP_N",
+           "Watch"]
 
 NOISE_SWEEP_N = (0.0, 0.5, 1.0, 2.0, 3.0)
 
@@ -329,6 +330,32 @@ def _result(method, mode, physics, trials, seed, levels, per_level, sweep: bool,
     return out
 
 
+_PAIRED_KEYS = ("mode", "physics", "trials_per_object", "seed", "beads", "beds_per_object", "physics_version",
+                "threshold_n", "force_noise_n", "pose", "object_rolling_friction", "travel_speed_m_s",
+                "closing_speed_m_s")
+
+
+def paired_difference(a: dict, b: dict) -> dict:
+    """Result ``a``'s success minus ``b``'s, trial by trial on the same starts (two ``evaluate`` results
+    of the same objects, trials, seed and scene, each with ``outcomes``): ``{"difference", "se", "trials",
+    "per_object"}``, the mean over all paired trials (the difference of the two averages) and its
+    standard error (the paired one: the sample standard deviation of the per-trial differences over
+    √n). ValueError naming the first setting in which the two differ."""
+    for key in _PAIRED_KEYS:
+        if a.get(key) != b.get(key):
+            raise ValueError(f"paired: {key} = {a.get(key)!r} in the first result, {b.get(key)!r} in the second "
+                             "(not the same trials)")
+    oa, ob = a.get("outcomes") or {}, b.get("outcomes") or {}
+    if list(oa) != list(a["per_object"]) or list(ob) != list(b["per_object"]):
+        raise ValueError("paired: outcomes missing for some objects (results written before c998596 keep none)")
+    if list(oa) != list(ob):
+        raise ValueError(f"paired: objects {list(oa)} in the first result, {list(ob)} in the second")
+    d = np.array([int(x) - int(y) for name in oa for x, y in zip(oa[name], ob[name], strict=True)], dtype=float)
+    se = float(d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else float("nan")
+    per = {name: float(np.mean([int(x) - int(y) for x, y in zip(oa[name], ob[name])])) for name in oa}
+    return {"difference": float(d.mean()), "se": se, "trials": int(d.size), "per_object": per}
+
+
 def markdown_table(result: dict) -> str:
     """The per-object table as the paper lays it out: objects as columns, the average last."""
     names = list(result["per_object"])
@@ -395,7 +422,21 @@ def main(argv=None) -> int:
     ap.add_argument("--markdown", help="write the table as Markdown here")
     ap.add_argument("--resume", action="store_true", help="continue the partial result in --json (same settings and "
                                                           "build): its objects are kept, the rest are run")
+    ap.add_argument("--paired", nargs=2, metavar=("A.json", "B.json"),
+                    help="print A's success minus B's, trial by trial on the same starts, with its standard error "
+                         "(two results of the same objects, trials, seed and scene); runs nothing")
     args = ap.parse_args(argv)
+    if args.paired:
+        try:
+            a, b = (json.loads(Path(p).read_text()) for p in args.paired)
+            d = paired_difference(a, b)
+        except (ValueError, OSError, KeyError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        names = [f"{a.get('policy', a['method'])}", f"{b.get('policy', b['method'])}"]
+        print(f"{names[0]} - {names[1]}: {d['difference']:+.3f} ± {d['se']:.3f} (standard error, {d['trials']} "
+              "paired trials)\n" + ", ".join(f"{k.replace('_', ' ')} {v:+.2f}" for k, v in d["per_object"].items()))
+        return 0
     try:
         if args.noise_sweep and args.noise_levels is not None:
             raise ValueError("--noise-sweep and --noise-levels: give one (--noise-sweep is --noise-levels 0 0.5 1 2 3)")

@@ -2,6 +2,8 @@
 its bed alone (the bed holds the object and the inserted gripper), so trials that shared a bed would
 repeat one trial rather than sample the scene."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -74,3 +76,29 @@ def test_a_bed_plan_is_checked(shallow):
     with pytest.raises(ConfigError, match="granular mode only"):
         table.plan_beds([[0]])
 
+
+
+def test_the_paired_difference_of_two_results_is_taken_trial_by_trial(tmp_path, capsys):
+    from geodem_rl.evaluate import main, paired_difference
+
+    common = {"mode": "granular", "physics": "fast", "trials_per_object": 4, "seed": 0, "beds_per_object": 4}
+    a = dict(common, method="checkpoint", policy="geotact", per_object={"cube": 0.75, "ball": 0.5},
+             outcomes={"cube": "1101", "ball": "0011"})
+    b = dict(common, method="a2g", per_object={"cube": 0.5, "ball": 0.25}, outcomes={"cube": "1001", "ball": "0010"})
+    d = paired_difference(a, b)
+    diffs = np.array([0, 1, 0, 0, 0, 0, 0, 1], dtype=float)  # trial by trial, cube then ball
+    assert d["difference"] == pytest.approx(0.25) == pytest.approx(np.mean([0.75, 0.5]) - np.mean([0.5, 0.25]))
+    assert d["se"] == pytest.approx(diffs.std(ddof=1) / np.sqrt(8)) and d["trials"] == 8
+    assert d["per_object"] == {"cube": 0.25, "ball": 0.25}
+    # the same rates on other trials are not paired: another seed, or results without outcomes
+    with pytest.raises(ValueError, match="paired: seed = 0 in the first result, 1 in the second"):
+        paired_difference(a, dict(b, seed=1))
+    with pytest.raises(ValueError, match="outcomes missing"):
+        paired_difference(a, {k: v for k, v in b.items() if k != "outcomes"})
+    pa, pb = tmp_path / "a.json", tmp_path / "b.json"
+    pa.write_text(json.dumps(a))
+    pb.write_text(json.dumps(b))
+    assert main(["--paired", str(pa), str(pb)]) == 0
+    assert f"geotact - a2g: +0.250 ± {d['se']:.3f} (standard error, 8 paired trials)" in capsys.readouterr().out
+    pb.write_text(json.dumps(dict(b, beds_per_object=8)))
+    assert main(["--paired", str(pa), str(pb)]) == 2 and "beds_per_object" in capsys.readouterr().err
