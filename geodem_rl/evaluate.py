@@ -100,8 +100,8 @@ def bed_plan(trials: int, n: int) -> list[list[int]]:
     """The bank beds of ``trials`` granular trials over ``n`` envs (``RetrievalEnv.plan_beds``): env e
     runs its share of the trials on the next beds in turn, so that :func:`run_trials`' env-major
     order is bed order and trial i runs on bed i."""
-    ends = np.cumsum(_shares(trials, n))
-    return [list(range(end - share, end)) for end, share in zip(ends.tolist(), _shares(trials, n).tolist())]
+    shares = _shares(trials, n)
+    return [list(range(end - share, end)) for end, share in zip(np.cumsum(shares).tolist(), shares.tolist())]
 
 
 def run_trials(env, policy, trials: int, progress=None, watch: Watch | None = None,
