@@ -161,8 +161,8 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     The result also records ``physics_version``, ``threshold_n`` (the task's force threshold, N),
     ``beads`` and ``beds_per_object`` (granular: the bank holds one bed per trial) and ``commit``
     (:mod:`geodem_rl.provenance`), and per object ``outcomes``: each trial's success ("1") or not
-    ("0") in trial order — granular trial i ran on bed i (:func:`bed_plan`; ``trial_beds`` lists the
-    beds where a missed approach re-drew one).
+    ("0") in trial order — granular trial i ran on bed i (:func:`bed_plan`; ``trial_beds`` lists, per
+    object, each trial's bed where a missed approach re-drew one; a sweep keeps both per level).
     A checkpoint's result also records ``actor_sha256`` (:func:`geodem_rl.policy.actor_digest`).
     ``resume``: such a partial result of the same settings, physics version, threshold, bed and policy weights; its
     objects are kept, not re-run (each object's trials are seeded by its place in the list, so the
@@ -188,10 +188,9 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
             raise ValueError(f"noise_levels = {list(noise_levels)!r} is out of range: allowed one or more finite "
                              "force-noise half-widths >= 0 (N)")
     levels = list(noise_levels) if noise_levels is not None else [force_noise_n]
-    per_level = [dict() for _ in levels]
-    errors_level = [dict() for _ in levels]  # per object: trials ended by a tripped guard
-    outcomes_level = [dict() for _ in levels]  # per object: each trial's success, "0"/"1" in trial order
-    off_plan: dict[str, list[int]] = {}  # granular objects where a re-draw left a trial off its planned bed
+    # per level and object: the rate, the trials ended by a tripped guard, each trial's success ("0"/"1"
+    # in trial order) and, where a re-draw left a granular trial off its planned bed, each trial's bed
+    recs = [_level_record() for _ in levels]
     t0 = time.time()
     bar = tqdm(total=len(names) * trials * len(levels), desc=f"{method} {mode}", unit="ep", disable=not progress)
     label = method
@@ -205,23 +204,17 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
     meshes = {"object_meshes": [dict(r) for r in object_meshes]} if object_meshes else {}
 
     def result(complete: bool = True) -> dict:
-        out = dict(_result(method, mode, physics, trials, seed, levels, per_level, noise_levels is not None, t0,
-                           complete, errors_level, outcomes_level), policy=label, **weights, **scene, **origin,
-                   **meshes, commit=commit, **earlier)
-        return dict(out, trial_beds=dict(off_plan)) if off_plan else out
+        return dict(_result(method, mode, physics, trials, seed, levels, recs, noise_levels is not None, t0, complete),
+                    policy=label, **weights, **scene, **origin, **meshes, commit=commit, **earlier)
 
-    kept, kept_errors, kept_outcomes = _resumable(resume, method, mode, physics, trials, seed, levels,
-                                                  noise_levels is not None, {**scene, **origin}, object_meshes, weights)
-    earlier_beds = (resume or {}).get("trial_beds", {})
-    off_plan.update({k: v for k, v in earlier_beds.items() if all(k.split("@")[0] in p for p in kept)})
+    kept = _resumable(resume, method, mode, physics, trials, seed, levels, noise_levels is not None,
+                      {**scene, **origin}, object_meshes, weights)
     for k, name in enumerate(names):
-        if all(name in p for p in kept):
-            for j, p in enumerate(kept):
-                per_level[j][name] = p[name]
-                if name in kept_errors[j]:
-                    errors_level[j][name] = kept_errors[j][name]
-                if name in kept_outcomes[j]:
-                    outcomes_level[j][name] = kept_outcomes[j][name]
+        if all(name in p["per_object"] for p in kept):
+            for rec, p in zip(recs, kept):
+                for field, values in p.items():
+                    if name in values:
+                        rec[field][name] = values[name]
             bar.update(trials * len(levels))
             continue
         cfg = TaskConfig(mode=mode, objects=(name,), num_envs=min(num_envs, trials), seed=seed + 1000 * k,
@@ -241,11 +234,11 @@ def evaluate(method: str, mode: str, objects, trials: int, force_noise_n: float 
             first = watch if (k == 0 and j == 0) else None
             errs, beds = [], ([] if granular else None)
             won = run_trials(env, policy, trials, bar, first, sim_errors=errs, beds=beds)
-            per_level[j][name] = float(won.mean())
-            errors_level[j][name] = int(sum(errs))
-            outcomes_level[j][name] = "".join("1" if w else "0" for w in won)
+            recs[j]["per_object"][name] = float(won.mean())
+            recs[j]["sim_errors"][name] = int(sum(errs))
+            recs[j]["outcomes"][name] = "".join("1" if w else "0" for w in won)
             if granular and beds != list(range(trials)):
-                off_plan[name if len(levels) == 1 else f"{name}@{level:g}"] = beds
+                recs[j]["trial_beds"][name] = beds
             if first is not None:
                 first.finish()
         if on_object is not None and k < len(names) - 1:
@@ -264,13 +257,22 @@ def _actor_weights(method: str, checkpoint: str | None) -> dict:
     return {"actor_sha256": actor_digest(checkpoint)}
 
 
+def _level_record(level: dict | None = None) -> dict:
+    """One force-noise level's per-object fields (:data:`_LEVEL_FIELDS`), copied from a result's
+    ``level`` (the result itself for the table, a ``noise_sweep`` entry for a sweep level)."""
+    return {field: dict((level or {}).get(field, {})) for field in _LEVEL_FIELDS}
+
+
+_LEVEL_FIELDS = ("per_object", "sim_errors", "outcomes", "trial_beds")
+
+
 def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels, sweep: bool,
-               scene: dict, object_meshes=None, weights: dict | None = None) -> tuple[list, list, list]:
-    """Per level, the objects' rates that a partial result ``resume`` already has, their guard-trip
-    counts and their trials' outcomes (empty where it has none); ValueError naming the first setting
-    that differs from this run's (user meshes compare by name, hash and mass)."""
+               scene: dict, object_meshes=None, weights: dict | None = None) -> list[dict]:
+    """Per level, what a partial result ``resume`` already has (:func:`_level_record`: the objects'
+    rates, guard-trip counts, trials' outcomes and off-plan beds; empty where it has none); ValueError
+    naming the first setting that differs from this run's (user meshes compare by name, hash and mass)."""
     if resume is None:
-        return [dict() for _ in levels], [dict() for _ in levels], [dict() for _ in levels]
+        return [_level_record() for _ in levels]
     from .user_objects import identity
 
     if identity(resume.get("object_meshes")) != identity(object_meshes):
@@ -293,14 +295,12 @@ def _resumable(resume: dict | None, method, mode, physics, trials, seed, levels,
         have = [float(p["force_noise_n"]) for p in resume.get("noise_sweep", [])]
         if have != [float(lv) for lv in levels]:
             raise ValueError(f"resume: noise levels {have} in the partial result, but this run has {list(levels)}")
-        return ([dict(p["per_object"]) for p in resume["noise_sweep"]],
-                [dict(p.get("sim_errors", {})) for p in resume["noise_sweep"]],
-                [dict(p.get("outcomes", {})) for p in resume["noise_sweep"]])
+        return [_level_record(p) for p in resume["noise_sweep"]]
     noise = _table_noise(levels)
     if "noise_sweep" in resume or resume.get("force_noise_n") != noise:
         raise ValueError(f"resume: the partial result was measured at other force noise (this run: {noise:g} N, "
                          f"no sweep)")
-    return [dict(resume["per_object"])], [dict(resume.get("sim_errors", {}))], [dict(resume.get("outcomes", {}))]
+    return [_level_record(resume)]
 
 
 def _table_noise(levels) -> float:
@@ -310,21 +310,23 @@ def _table_noise(levels) -> float:
     return levels[0] if levels[0] is not None else TaskConfig().force_noise_n
 
 
-def _result(method, mode, physics, trials, seed, levels, per_level, sweep: bool, t0: float,
-            complete: bool = True, errors_level=None, outcomes_level=None) -> dict:
-    """The JSON-ready result over the objects evaluated so far (``"complete": false`` while partial).
-    ``sim_errors``: per object, the trials that ended because the physics tripped a guard (counted as
-    failures; objects of a resumed result from before the count are missing)."""
-    first = per_level[0]
-    errors_level = errors_level or [{} for _ in levels]
-    outcomes_level = outcomes_level or [{} for _ in levels]
-    out = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials, "per_object": first,
-           "average": float(np.mean(list(first.values()))), "force_noise_n": _table_noise(levels), "seed": seed,
-           "wall_time_s": round(time.time() - t0, 1), "sim_errors": errors_level[0], "outcomes": outcomes_level[0]}
+def _result(method, mode, physics, trials, seed, levels, recs: list[dict], sweep: bool, t0: float,
+            complete: bool = True) -> dict:
+    """The JSON-ready result over the objects evaluated so far (``"complete": false`` while partial);
+    ``recs``: per level, :func:`_level_record`'s fields. ``sim_errors``: per object, the trials that
+    ended because the physics tripped a guard (counted as failures; objects of a resumed result from
+    before the count are missing); ``trial_beds`` only where a trial ran off its planned bed."""
+
+    def level(rec: dict) -> dict:
+        fields = {k: v for k, v in rec.items() if k != "trial_beds" or v}
+        return {"average": float(np.mean(list(rec["per_object"].values()))), **fields}
+
+    first = level(recs[0])
+    out = {"method": method, "mode": mode, "physics": physics, "trials_per_object": trials,
+           "per_object": first.pop("per_object"), "average": first.pop("average"),
+           "force_noise_n": _table_noise(levels), "seed": seed, "wall_time_s": round(time.time() - t0, 1), **first}
     if sweep:
-        out["noise_sweep"] = [{"force_noise_n": float(lv), "average": float(np.mean(list(p.values()))), "per_object": p,
-                               "sim_errors": er, "outcomes": oc}
-                              for lv, p, er, oc in zip(levels, per_level, errors_level, outcomes_level)]
+        out["noise_sweep"] = [{"force_noise_n": float(lv), **level(rec)} for lv, rec in zip(levels, recs)]
     if not complete:
         out["complete"] = False
     return out
@@ -338,9 +340,12 @@ _PAIRED_KEYS = ("mode", "physics", "trials_per_object", "seed", "beads", "beds_p
 def paired_difference(a: dict, b: dict) -> dict:
     """Result ``a``'s success minus ``b``'s, trial by trial on the same starts (two ``evaluate`` results
     of the same objects, trials, seed and scene, each with ``outcomes``): ``{"difference", "se", "trials",
-    "per_object"}``, the mean over all paired trials (the difference of the two averages) and its
-    standard error (the paired one: the sample standard deviation of the per-trial differences over
-    √n). ValueError naming the first setting in which the two differ."""
+    "unpaired", "per_object"}``, the mean over the paired trials and its standard error (the paired one:
+    the sample standard deviation of the per-trial differences over √n). Trial i of the two is a pair
+    where both ran on the same bed (``trial_beds``; bed i where it is not listed): a missed approach
+    is missed by every method alike, but the bed that then replaces it at the end of that env's share
+    is drawn at random. ``unpaired`` counts the trials left out for that. ValueError naming the first
+    setting in which the two differ."""
     for key in _PAIRED_KEYS:
         if a.get(key) != b.get(key):
             raise ValueError(f"paired: {key} = {a.get(key)!r} in the first result, {b.get(key)!r} in the second "
@@ -350,10 +355,21 @@ def paired_difference(a: dict, b: dict) -> dict:
         raise ValueError("paired: outcomes missing for some objects (results written before c998596 keep none)")
     if list(oa) != list(ob):
         raise ValueError(f"paired: objects {list(oa)} in the first result, {list(ob)} in the second")
-    d = np.array([int(x) - int(y) for name in oa for x, y in zip(oa[name], ob[name], strict=True)], dtype=float)
+    per, diffs, unpaired = {}, [], 0
+    for name in oa:
+        n = len(oa[name])
+        if len(ob[name]) != n:
+            raise ValueError(f"paired: {n} outcomes of {name} in the first result, {len(ob[name])} in the second")
+        beds_a, beds_b = ((r.get("trial_beds") or {}).get(name, list(range(n))) for r in (a, b))
+        d = np.array([int(x) - int(y) for x, y, u, v in zip(oa[name], ob[name], beds_a, beds_b, strict=True)
+                      if u == v], dtype=float)
+        unpaired += n - d.size
+        per[name] = float(d.mean()) if d.size else float("nan")
+        diffs.append(d)
+    d = np.concatenate(diffs)
     se = float(d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else float("nan")
-    per = {name: float(np.mean([int(x) - int(y) for x, y in zip(oa[name], ob[name])])) for name in oa}
-    return {"difference": float(d.mean()), "se": se, "trials": int(d.size), "per_object": per}
+    return {"difference": float(d.mean()), "se": se, "trials": int(d.size), "unpaired": int(unpaired),
+            "per_object": per}
 
 
 def markdown_table(result: dict) -> str:
@@ -434,8 +450,10 @@ def main(argv=None) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         names = [f"{a.get('policy', a['method'])}", f"{b.get('policy', b['method'])}"]
+        left = f", {d['unpaired']} on different beds left out" if d["unpaired"] else ""
         print(f"{names[0]} - {names[1]}: {d['difference']:+.3f} ± {d['se']:.3f} (standard error, {d['trials']} "
-              "paired trials)\n" + ", ".join(f"{k.replace('_', ' ')} {v:+.2f}" for k, v in d["per_object"].items()))
+              f"paired trials{left})\n"
+              + ", ".join(f"{k.replace('_', ' ')} {v:+.2f}" for k, v in d["per_object"].items()))
         return 0
     try:
         if args.noise_sweep and args.noise_levels is not None:

@@ -102,3 +102,32 @@ def test_the_paired_difference_of_two_results_is_taken_trial_by_trial(tmp_path, 
     assert f"geotact - a2g: +0.250 ± {d['se']:.3f} (standard error, 8 paired trials)" in capsys.readouterr().out
     pb.write_text(json.dumps(dict(b, beds_per_object=8)))
     assert main(["--paired", str(pa), str(pb)]) == 2 and "beds_per_object" in capsys.readouterr().err
+    # a missed approach on the ball's bed 2: both re-drew, env-last, but not the same bed; that trial is
+    # left out of the pairs, and the rest still pair on their beds
+    a_off = dict(a, trial_beds={"ball": [0, 1, 3, 1]})
+    d_off = paired_difference(a_off, dict(b, trial_beds={"ball": [0, 1, 3, 2]}))
+    assert d_off["unpaired"] == 1 and d_off["trials"] == 7 and d["unpaired"] == 0
+    assert d_off["per_object"] == {"cube": 0.25, "ball": 0.0}
+    assert d_off["difference"] == pytest.approx(1 / 7)
+    pa.write_text(json.dumps(a_off))
+    pb.write_text(json.dumps(dict(b, trial_beds={"ball": [0, 1, 3, 2]})))
+    assert main(["--paired", str(pa), str(pb)]) == 0
+    assert "(standard error, 7 paired trials, 1 on different beds left out)" in capsys.readouterr().out
+
+
+def test_a_sweeps_off_plan_beds_are_kept_per_level_and_resumed():
+    from geodem_rl.evaluate import _level_record, _result, _resumable
+
+    levels = [0.0, 3.0]
+    recs = [_level_record() for _ in levels]
+    for rec, beds in zip(recs, ([0, 2, 2], None)):
+        rec["per_object"]["cube"] = 2 / 3
+        rec["sim_errors"]["cube"] = 0
+        rec["outcomes"]["cube"] = "110"
+        if beds:
+            rec["trial_beds"]["cube"] = beds
+    out = _result("a2g", "granular", "fast", 3, 0, levels, recs, True, 0.0, complete=False)
+    assert out["trial_beds"] == {"cube": [0, 2, 2]}  # the table is the first level
+    assert out["noise_sweep"][0]["trial_beds"] == {"cube": [0, 2, 2]} and "trial_beds" not in out["noise_sweep"][1]
+    kept = _resumable(out, "a2g", "granular", "fast", 3, 0, levels, True, {})
+    assert kept == recs
