@@ -341,7 +341,8 @@ def paired_difference(a: dict, b: dict) -> dict:
     """Result ``a``'s success minus ``b``'s, trial by trial on the same starts (two ``evaluate`` results
     of the same objects, trials, seed and scene, each with ``outcomes``): ``{"difference", "se", "trials",
     "unpaired", "per_object"}``, the mean over the paired trials and its standard error (the paired one:
-    the sample standard deviation of the per-trial differences over √n). Trial i of the two is a pair
+    the sample standard deviation of the per-trial differences over √n), over the objects both results
+    have (a partial result pairs on its objects so far; ``per_object`` lists them). Trial i of the two is a pair
     where both ran on the same bed (``trial_beds``; bed i where it is not listed): a missed approach
     is missed by every method alike, but the bed that then replaces it at the end of that env's share
     is drawn at random. ``unpaired`` counts the trials left out for that. ValueError naming the first
@@ -353,10 +354,12 @@ def paired_difference(a: dict, b: dict) -> dict:
     oa, ob = a.get("outcomes") or {}, b.get("outcomes") or {}
     if list(oa) != list(a["per_object"]) or list(ob) != list(b["per_object"]):
         raise ValueError("paired: outcomes missing for some objects (results written before c998596 keep none)")
-    if list(oa) != list(ob):
-        raise ValueError(f"paired: objects {list(oa)} in the first result, {list(ob)} in the second")
+    common = [name for name in oa if name in ob]
+    if not common:
+        raise ValueError(f"paired: no object in common (objects {list(oa)} in the first result, {list(ob)} in the "
+                         "second)")
     per, diffs, unpaired = {}, [], 0
-    for name in oa:
+    for name in common:
         n = len(oa[name])
         if len(ob[name]) != n:
             raise ValueError(f"paired: {n} outcomes of {name} in the first result, {len(ob[name])} in the second")
@@ -451,6 +454,9 @@ def main(argv=None) -> int:
             return 2
         names = [f"{a.get('policy', a['method'])}", f"{b.get('policy', b['method'])}"]
         left = f", {d['unpaired']} on different beds left out" if d["unpaired"] else ""
+        most = max(len(a["per_object"]), len(b["per_object"]))
+        if len(d["per_object"]) < most:
+            left += f", on the {len(d['per_object'])} of {most} objects both have"
         print(f"{names[0]} - {names[1]}: {d['difference']:+.3f} ± {d['se']:.3f} (standard error, {d['trials']} "
               f"paired trials{left})\n"
               + ", ".join(f"{k.replace('_', ' ')} {v:+.2f}" for k, v in d["per_object"].items()))

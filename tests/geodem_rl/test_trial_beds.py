@@ -113,6 +113,16 @@ def test_the_paired_difference_of_two_results_is_taken_trial_by_trial(tmp_path, 
     pb.write_text(json.dumps(dict(b, trial_beds={"ball": [0, 1, 3, 2]})))
     assert main(["--paired", str(pa), str(pb)]) == 0
     assert "(standard error, 7 paired trials, 1 on different beds left out)" in capsys.readouterr().out
+    # a partial result pairs on the objects it has so far; none in common is an error
+    assert paired_difference(a, dict(b, per_object={"ball": 0.25}, outcomes={"ball": "0010"}))["per_object"] == \
+        {"ball": 0.25}
+    pb.write_text(json.dumps(dict(b, per_object={"ball": 0.25}, outcomes={"ball": "0010"}, complete=False)))
+    assert main(["--paired", str(pa), str(pb)]) == 0
+    # (the ball's trials 2 and 3 ran on beds 3 and 1 in the first result, on its planned 2 and 3 in this one)
+    assert "(standard error, 2 paired trials, 2 on different beds left out, on the 1 of 2 objects both have)" in \
+        capsys.readouterr().out
+    with pytest.raises(ValueError, match="paired: no object in common"):
+        paired_difference(a, dict(b, per_object={"clamp": 0.5}, outcomes={"clamp": "0011"}))
 
 
 def test_a_sweeps_off_plan_beds_are_kept_per_level_and_resumed():
