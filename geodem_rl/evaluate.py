@@ -332,9 +332,12 @@ def _result(method, mode, physics, trials, seed, levels, recs: list[dict], sweep
     return out
 
 
-_PAIRED_KEYS = ("mode", "physics", "trials_per_object", "seed", "beads", "beds_per_object", "physics_version",
-                "threshold_n", "force_noise_n", "pose", "object_rolling_friction", "travel_speed_m_s",
-                "closing_speed_m_s")
+_PAIRED_KEYS = ("mode", "physics", "seed", "beads", "physics_version", "threshold_n", "force_noise_n", "pose",
+                "object_rolling_friction", "travel_speed_m_s", "closing_speed_m_s")
+
+
+def _one_bed_per_trial(r: dict) -> bool:
+    return r.get("mode") == "granular" and r.get("beds_per_object") == r.get("trials_per_object")
 
 
 def paired_difference(a: dict, b: dict) -> dict:
@@ -346,8 +349,14 @@ def paired_difference(a: dict, b: dict) -> dict:
     where both ran on the same bed (``trial_beds``; bed i where it is not listed): a missed approach
     is missed by every method alike, but the bed that then replaces it at the end of that env's share
     is drawn at random. ``unpaired`` counts the trials left out for that. ValueError naming the first
-    setting in which the two differ."""
-    for key in _PAIRED_KEYS:
+    setting in which the two differ.
+
+    Granular results with one bed per trial also pair when their trial counts differ: bank bed i does
+    not depend on the bank's size (each bed settles from its own seeded stream, alone in its env), so
+    trial i of a 10-trial result starts where trial i of a 50-trial one did; the first
+    min(trials) of each object pair."""
+    prefix = _one_bed_per_trial(a) and _one_bed_per_trial(b)
+    for key in _PAIRED_KEYS + (() if prefix else ("trials_per_object", "beds_per_object")):
         if a.get(key) != b.get(key):
             raise ValueError(f"paired: {key} = {a.get(key)!r} in the first result, {b.get(key)!r} in the second "
                              "(not the same trials)")
@@ -360,11 +369,13 @@ def paired_difference(a: dict, b: dict) -> dict:
                          "second)")
     per, diffs, unpaired = {}, [], 0
     for name in common:
-        n = len(oa[name])
-        if len(ob[name]) != n:
-            raise ValueError(f"paired: {n} outcomes of {name} in the first result, {len(ob[name])} in the second")
-        beds_a, beds_b = ((r.get("trial_beds") or {}).get(name, list(range(n))) for r in (a, b))
-        d = np.array([int(x) - int(y) for x, y, u, v in zip(oa[name], ob[name], beds_a, beds_b, strict=True)
+        n = min(len(oa[name]), len(ob[name]))
+        if not prefix and len(ob[name]) != len(oa[name]):
+            raise ValueError(f"paired: {len(oa[name])} outcomes of {name} in the first result, {len(ob[name])} in "
+                             "the second")
+        beds_a, beds_b = ((r.get("trial_beds") or {}).get(name, list(range(len(r["outcomes"][name]))))[:n]
+                          for r in (a, b))
+        d = np.array([int(x) - int(y) for x, y, u, v in zip(oa[name][:n], ob[name][:n], beds_a, beds_b, strict=True)
                       if u == v], dtype=float)
         unpaired += n - d.size
         per[name] = float(d.mean()) if d.size else float("nan")
@@ -443,7 +454,8 @@ def main(argv=None) -> int:
                                                           "build): its objects are kept, the rest are run")
     ap.add_argument("--paired", nargs=2, metavar=("A.json", "B.json"),
                     help="print A's success minus B's, trial by trial on the same starts, with its standard error "
-                         "(two results of the same objects, trials, seed and scene); runs nothing")
+                         "(two results of the same objects, trials, seed and scene; granular results with "
+                         "different trial counts pair on their first trials); runs nothing")
     args = ap.parse_args(argv)
     if args.paired:
         try:

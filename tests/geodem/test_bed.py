@@ -364,6 +364,21 @@ def test_bank_key_follows_the_scene_layout():
     assert _bank_key(replace(cfg, layout=EpisodeLayout(lateral_m=0.0))) != base
 
 
+def test_a_larger_bank_begins_with_the_smaller_banks_beds(banked):
+    # bed i settles from its own seeded stream, alone in its env: it does not depend on the bank's
+    # size, so evaluations of 10 and 50 trials per object start their first 10 trials alike
+    bigger = replace(BANK_CFG, bed=replace(BANK_CFG.bed, bank_size=3))
+    before = set(_bank_files())
+    geodem.Scene(bigger, progress=False)
+    new = sorted(set(_bank_files()) - before)
+    assert len(new) == 1
+    with np.load(banked[1][0]) as a, np.load(new[0]) as b:
+        assert b["x"].shape[0] == 3
+        for key in a.files:
+            np.testing.assert_array_equal(b[key][:2], a[key], err_msg=key)
+        assert not np.array_equal(b["x"][2], b["x"][0]) and not np.array_equal(b["x"][2], b["x"][1])
+
+
 def test_other_seed_builds_another_bank_file(banked):
     before = set(_bank_files())
     other = geodem.Scene(replace(BANK_CFG, sim=replace(BANK_CFG.sim, seed=3)), progress=False)

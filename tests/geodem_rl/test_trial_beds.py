@@ -123,6 +123,18 @@ def test_the_paired_difference_of_two_results_is_taken_trial_by_trial(tmp_path, 
         capsys.readouterr().out
     with pytest.raises(ValueError, match="paired: no object in common"):
         paired_difference(a, dict(b, per_object={"clamp": 0.5}, outcomes={"clamp": "0011"}))
+    # one bed per trial: a shorter result pairs with the first trials of a longer one (bank bed i does not
+    # depend on the bank's size, tests/geodem/test_bed.py); shared banks and the table do not
+    short = dict(a, trials_per_object=2, beds_per_object=2, per_object={"cube": 1.0, "ball": 0.0},
+                 outcomes={"cube": "11", "ball": "00"})
+    d_short = paired_difference(short, b)  # b: cube 1001, ball 0010
+    assert d_short["trials"] == 4 and d_short["unpaired"] == 0
+    assert d_short["per_object"] == {"cube": 0.5, "ball": 0.0} and d_short["difference"] == pytest.approx(0.25)
+    assert paired_difference(b, short)["difference"] == pytest.approx(-0.25)
+    with pytest.raises(ValueError, match="paired: trials_per_object = 2 in the first result, 4 in the second"):
+        paired_difference(dict(short, beds_per_object=8), b)
+    with pytest.raises(ValueError, match="paired: mode = 'tabletop'"):
+        paired_difference(dict(short, mode="tabletop"), b)
 
 
 def test_a_sweeps_off_plan_beds_are_kept_per_level_and_resumed():
