@@ -253,6 +253,25 @@ def stream_seed(seed: int, first: int) -> int:
     return int(np.random.SeedSequence([seed, first]).generate_state(1)[0])
 
 
+HELD_OUT = "held-out"  # run.json's bank_streams of runs from this version on; absent: "legacy"
+
+
+def bank_seed(seed: int, phase: str, streams: str) -> int:
+    """The scene seed (``sim.seed``: bed bank and bead radii) of a phase seeded ``seed``.
+
+    ``evaluate`` banks object k's beds with the small integer seed + 1000 k, and a bank bed depends
+    only on (scene seed, bed index, object, side), so a training bank on such a seed shares beds with
+    an evaluation's: with ``"legacy"`` (the phase seed itself, runs made before this version) a
+    seed-0 run trains on cube beds 0, 7, 14, … of the seed-0 evaluation. ``"held-out"`` gives a
+    granular phase a seed in [2**31, 2**32) derived from ``seed``, which no evaluation seed below
+    2**31 reaches; a tabletop phase (no bank) keeps its seed."""
+    if streams not in (HELD_OUT, "legacy"):
+        raise ValueError(f"bank_streams = {streams!r} is out of range: allowed {HELD_OUT!r} or 'legacy'")
+    if streams == "legacy" or phase != "granular":
+        return seed
+    return 2**31 + int(np.random.SeedSequence([seed, 0xBA4C]).generate_state(1)[0]) % 2**31
+
+
 def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: dict, init_from: Path | None,
               resume_from: Path | None, run_dir: Path, seed: int, phase_start: int | None = None) -> None:
     """Train one phase over iterations [first, end): from ``resume_from`` (weights, optimiser and
@@ -266,8 +285,10 @@ def run_phase(phase: Phase, first: int, end: int, args, log: EpisodeLog, ppo: di
     draws = stream_seed(seed, first) if resumed else seed
     torch.manual_seed(draws)
     np.random.seed(draws)
-    # the scene and bed bank keep the phase's seed (a resumed run reuses its cached beds); the draws follow `draws`
-    env = _make_env(phase, args, seed, bool(ppo.get("privileged_critic")), draws if resumed else None)
+    # the scene and bed bank keep the phase's bank seed (a resumed run reuses its cached beds); the draws
+    # follow `draws` (the phase seed itself on a first start, as before bank seeds were held out)
+    scene_seed = bank_seed(seed, phase.name, getattr(args, "bank_streams", None) or "legacy")
+    env = _make_env(phase, args, scene_seed, bool(ppo.get("privileged_critic")), draws)
     log.attach(env, phase.name)
     scale_rewards(env, float(ppo["reward_scale"]))
     cfg = train_cfg(ppo)
@@ -425,7 +446,7 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help=f"pre-training iterations of geotact (default {_d('tabletop_iterations')})")
     ap.add_argument("--init-from", default=None, help="geotact: fine-tune this checkpoint in granular media")
     ap.add_argument("--seed", type=int, default=None,
-                    help="seed of the scene, the bed bank, the task and torch (default 0)")
+                    help="seed of the task, torch and (a stream no evaluation uses) the bed bank (default 0)")
     ap.add_argument("--physics", choices=["paper", "fast"], default=None, help="physics preset (default fast)")
     ap.add_argument("--beads", type=int, default=None, help=f"beads per env in granular media (default {_d('beads')})")
     ap.add_argument("--beds-per-object", type=int, default=None,
@@ -456,8 +477,11 @@ def parse_args(argv=None) -> argparse.Namespace:
                 setattr(args, key, value)
         # the saved overrides, then those given again on top of them (a later item of a key wins)
         args.ppo = [f"{k}={v}" for k, v in (saved.get("ppo") or {}).items()] + list(args.ppo or [])
+        args.bank_streams = saved.get("bank_streams", "legacy")  # runs from before held-out bank seeds
     main_job = args.preset is None
     defaults = MAIN_JOB if main_job else {**PRESET_DEFAULTS, "run_dir": "runs/" + args.preset}
+    if getattr(args, "bank_streams", None) is None:  # a new run: its beds are none of evaluate's
+        args.bank_streams = HELD_OUT
     for key, value in {"seed": 0, "physics": "fast", **defaults}.items():
         if getattr(args, key, None) is None and not (key == "objects" and (args.object_mesh or args.object_mass)):
             setattr(args, key, value)

@@ -153,3 +153,50 @@ def test_a_sweeps_off_plan_beds_are_kept_per_level_and_resumed():
     assert out["noise_sweep"][0]["trial_beds"] == {"cube": [0, 2, 2]} and "trial_beds" not in out["noise_sweep"][1]
     kept = _resumable(out, "a2g", "granular", "fast", 3, 0, levels, True, {})
     assert kept == recs
+
+
+class _Built(Exception):
+    pass
+
+
+def test_a_new_training_run_banks_beds_no_evaluation_uses_and_an_old_run_keeps_its_own(tmp_path, monkeypatch):
+    # a bank bed is a function of (scene seed, bed index, object, side); evaluate banks object k on
+    # seed + 1000 k, so a training bank on the phase seed itself ("legacy") trains, for seed 0, on cube
+    # beds 0, 7, 14, ... of the seed-0 evaluation
+    from geodem.beds import bed_seed
+    from geodem_rl import train
+
+    ev = {s + 1000 * k for s in range(100) for k in range(30)}
+    for phase_seed in [s + 1000 * k for s in range(20) for k in range(2)]:  # a curriculum's phases
+        held = train.bank_seed(phase_seed, "granular", train.HELD_OUT)
+        assert held >= 2**31 and held not in ev
+        assert train.bank_seed(phase_seed, "granular", "legacy") == phase_seed
+        assert train.bank_seed(phase_seed, "tabletop", train.HELD_OUT) == phase_seed  # no bank
+    assert np.array_equal(bed_seed(0, 7).random(4), bed_seed(train.bank_seed(0, "granular", "legacy"), 7).random(4))
+    assert not np.array_equal(bed_seed(0, 7).random(4),
+                              bed_seed(train.bank_seed(0, "granular", train.HELD_OUT), 7).random(4))
+    with pytest.raises(ValueError, match="bank_streams = 'new' is out of range"):
+        train.bank_seed(0, "granular", "new")
+
+    built = []
+
+    def make_env(phase, args, seed, privileged_critic=False, draw_seed=None):
+        built.append((phase.name, seed, draw_seed))
+        raise _Built
+
+    monkeypatch.setattr(train, "_make_env", make_env)
+    run = tmp_path / "run"
+    argv = ["--preset", "geotact-granular", "--objects", "cube", "--num-envs", "2", "--iterations", "1",
+            "--run-dir", str(run)]
+    with pytest.raises(_Built):
+        train.main(argv)
+    saved = json.loads((run / "run.json").read_text())
+    assert saved["bank_streams"] == train.HELD_OUT
+    assert built[-1] == ("granular", train.bank_seed(0, "granular", train.HELD_OUT), 0)  # the draws: seed 0
+
+    del saved["bank_streams"]  # a run started before held-out bank seeds resumes on its own bank
+    (run / "run.json").write_text(json.dumps(saved))
+    with pytest.raises(_Built):
+        train.main(["--run-dir", str(run), "--resume"])
+    assert built[-1] == ("granular", 0, 0)
+    assert json.loads((run / "run.json").read_text())["bank_streams"] == "legacy"
