@@ -65,15 +65,33 @@ def prepend_pretraining(run: dict[str, np.ndarray], pre: dict[str, np.ndarray],
 def _mean_curve(runs: list[dict[str, np.ndarray]], window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Env-step grid (to the shortest run's end) and the runs' mean and std of the running success."""
     end = min(int(r["env_steps"][-1]) for r in runs)
-    grid = np.linspace(0, end, 200)
+    grid = np.linspace(0, end, 400)
     curves = np.stack([np.interp(grid, r["env_steps"], running_success(r["success"], window)) for r in runs])
     return grid, curves.mean(0), curves.std(0)
+
+
+def _draw_runs(ax, runs: list[dict[str, np.ndarray]], window: int, label: str, color: str) -> dict:
+    """Mean ± std of ``runs`` up to the shortest run's end; where runs are longer, each goes on as a
+    thin line of the same colour (seeds that have trained further than the others)."""
+    grid, mean, std = _mean_curve(runs, window)
+    ax.plot(grid, mean, color=color, label=label)
+    ax.fill_between(grid, mean - std, mean + std, color=color, alpha=0.25)
+    finals = []
+    for r in runs:
+        curve = running_success(r["success"], window)
+        finals.append(float(curve[-1]))
+        tail = r["env_steps"] >= grid[-1]
+        if len(runs) > 1 and r["env_steps"][-1] > grid[-1]:
+            ax.plot(r["env_steps"][tail], curve[tail], color=color, lw=0.8, alpha=0.6)
+    return {"env_steps": float(grid[-1]), "final_mean": float(mean[-1]), "final_std": float(std[-1]),
+            "runs": len(runs), "run_env_steps": [float(r["env_steps"][-1]) for r in runs], "run_finals": finals}
 
 
 def plot_curve(run_dirs: list[str], out: str, window: int = 1000, label: str | None = None,
                pretrained: str | None = None, pretrained_env_steps: int | None = None,
                versus: list[str] | None = None, versus_label: str | None = None) -> dict:
-    """Training curve of runs (seeds) of one preset; returns the plotted summary. ``pretrained``: the
+    """Training curve of runs (seeds) of one preset: mean ± std to the shortest run's end, the longer
+    runs on from there one by one; returns the plotted summary. ``pretrained``: the
     tabletop run the runs were fine-tuned from (``--init-from``), drawn before them (its episodes up to
     ``pretrained_env_steps``, default all). ``versus``: runs of another setting, drawn as a second
     mean ± std on the same axes (for comparisons at equal env steps)."""
@@ -89,18 +107,13 @@ def plot_curve(run_dirs: list[str], out: str, window: int = 1000, label: str | N
     runs = [r for r in runs if len(r["success"])]
     if not runs:
         raise ValueError("no finished episodes in the given run directories")
-    grid, mean, std = _mean_curve(runs, window)
-    end = grid[-1]
     fig, ax = plt.subplots(figsize=(6, 3.8))
-    ax.plot(grid, mean, label=label or f"{len(runs)} run(s)")
-    ax.fill_between(grid, mean - std, mean + std, alpha=0.25)
+    summary = _draw_runs(ax, runs, window, label or f"{len(runs)} run(s)", "C0")
     other = [r for r in (read_episodes(d) for d in versus or []) if len(r["success"])]
     if versus and not other:
         raise ValueError("no finished episodes in the --versus run directories")
     if other:
-        g2, m2, s2 = _mean_curve(other, window)
-        ax.plot(g2, m2, label=versus_label or f"{len(other)} other run(s)")
-        ax.fill_between(g2, m2 - s2, m2 + s2, alpha=0.25)
+        _draw_runs(ax, other, window, versus_label or f"{len(other)} other run(s)", "C1")
     switches = []
     for r in runs:
         gran = np.nonzero(r["phase"] == "granular")[0]
@@ -117,8 +130,8 @@ def plot_curve(run_dirs: list[str], out: str, window: int = 1000, label: str | N
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     plt.close(fig)
-    return {"env_steps": float(end), "final_mean": float(mean[-1]), "final_std": float(std[-1]), "runs": len(runs),
-            "switch_env_steps": float(np.mean(switches)) if switches else None}
+    summary["switch_env_steps"] = float(np.mean(switches)) if switches else None
+    return summary
 
 
 def plot_noise(results: list[str], out: str) -> None:

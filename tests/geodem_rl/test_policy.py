@@ -287,6 +287,30 @@ def test_pretraining_comes_first_and_fine_tuning_counts_on(tmp_path):
     assert summary["final_mean"] == 0.5
 
 
+def test_curve_of_seeds_of_unequal_length_keeps_the_longer_ones(tmp_path):
+    """Seeds that have trained for different env steps: the mean ± std ends where the shortest ends,
+    and each longer seed is drawn on to its own end (its running success there is in the summary)."""
+    from PIL import Image
+
+    from geodem_rl.plots import plot_curve
+
+    for name, n in (("long", 300), ("short", 100)):
+        d = tmp_path / name
+        d.mkdir()
+        rows = (f"granular,{10 * (k + 1)},{int(k >= 150 and k % 5 > 0)},5\n" for k in range(n))
+        (d / "episodes.csv").write_text("phase,env_steps,success,length\n" + "".join(rows))
+    out = tmp_path / "c.png"
+    summary = plot_curve([str(tmp_path / "long"), str(tmp_path / "short")], str(out), window=50)
+    assert summary["env_steps"] == 1000 and summary["final_mean"] == 0.0  # both still failing at 1000
+    assert summary["run_env_steps"] == [3000, 1000]
+    assert summary["run_finals"] == [0.8, 0.0]  # the long seed succeeds 4 in 5 from episode 150 on
+    # the long seed's thin line (matplotlib's C0, blue) reaches the right of the axes, above the legend
+    rgb = np.asarray(Image.open(out).convert("RGB"), dtype=float)
+    h, w = rgb.shape[:2]
+    top_right = rgb[: h // 2, int(0.75 * w):]
+    assert ((top_right[..., 2] - top_right[..., 0]) > 50).sum() > 20
+
+
 def test_mirror_swaps_the_fingers_like_the_reflected_scene():
     """The mirror image of a reading equals what the reflected world (y → −y about the gripper's
     line, yaw → −yaw) reads: finger frames of a real scene, a contact point and force on the left
