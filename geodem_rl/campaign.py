@@ -8,15 +8,18 @@
 A packed run (the protocol: docs/campaign.md) is a folder of four files, replaced in place on every
 save: ``run.json``, ``episodes.csv`` (and ``provenance.json``: one record per start or resume of the
 run, with its commit) as :mod:`geodem_rl.train` wrote them, ``checkpoint.pt`` (the latest checkpoint:
-actor and critic weights in float32, Adam's second moments in bfloat16 and its first moments left
-out, ~2.9 MB instead of 5.8 MB; packs of before 2026-12-21's eighth session hold both moments) and
+the actor's and critic's layer weights in float16, their biases, action noise and observation
+statistics exact, and Adam's state left out, ~1 MB instead of 5.8 MB; packs saved before 2026-12-25
+keep the weights in float32 and Adam's second moments in bfloat16) and
 ``state.json`` (iteration, env steps, phase, when, the physics version and force threshold;
 ``commit`` is the code the run last trained with, ``trained_at`` every commit it trained with,
 ``saved_at`` the checkout that packed it). ``restore`` writes them back as a run directory whose
-latest checkpoint is the packed one (second moments back in float32, first moments as zeros: with
-β1 = 0.9 Adam rebuilds them within one iteration's 20 updates), so that ``train --resume`` continues
-from it; a resumed run is not bit-identical to an unkilled one (the moments lost precision), it
-continues the same run.
+latest checkpoint is the packed one (weights back in float32, rounded to float16's precision: within 0.05 %;
+Adam starting afresh at the run's learning rate, as at a run's first iteration; from an older pack,
+the second moments back in float32 and the first as zeros), so that ``train --resume`` continues
+from it; a resumed run is not bit-identical to an unkilled one (the weights and Adam's state lost
+precision), it continues the same run. Saving never touches the run being saved: only a resume
+from the pack sees the rounding.
 """
 
 from __future__ import annotations
@@ -34,10 +37,12 @@ from .plots import read_episodes, running_success
 from .provenance import provenance
 from .train import latest_checkpoint
 
-__all__ = ["save", "restore", "status", "plateau", "PACKED_MOMENTS"]
+__all__ = ["save", "restore", "status", "plateau", "PACKED_MOMENTS", "PACKED_WEIGHT_DTYPE"]
 
-PACKED_MOMENTS = ("exp_avg_sq",)  # the Adam state kept, at reduced precision
-DROPPED_MOMENTS = ("exp_avg",)  # left out of a pack (~1 MB of each save), zeros on restore
+PACKED_MOMENTS = ("exp_avg_sq",)  # the Adam state packs of before 2026-12-25 kept, in bfloat16
+DROPPED_MOMENTS = ("exp_avg",)  # left out of those packs, zeros on restore
+NETWORKS = ("actor_state_dict", "critic_state_dict")
+PACKED_WEIGHT_DTYPE = "float16"  # layer weights in a pack (the bulk of a checkpoint); all else exact
 FILES = ("run.json", "episodes.csv", "checkpoint.pt", "state.json")
 SESSIONS = "provenance.json"  # written by train since 2026-12-21; packed and restored when present
 
@@ -50,21 +55,31 @@ def _optimizer(saved: dict) -> dict:
     return opt
 
 
-def _pack_moments(saved: dict) -> dict:
-    """``saved`` as packed (a shallow copy): the second moments in bfloat16, the first left out."""
+def _is_layer_weight(name: str, t) -> bool:
     import torch
 
+    return name.endswith("weight") and t.dtype == torch.float32 and t.dim() == 2
+
+
+def _pack(saved: dict) -> dict:
+    """``saved`` as packed (a shallow copy): layer weights in float16, Adam's state left out (its
+    hyper-parameters and learning rate kept)."""
+    import torch
+
+    dtype = getattr(torch, PACKED_WEIGHT_DTYPE)
     opt = _optimizer(saved)
-    state = {k: {n: (t.to(torch.bfloat16) if n in PACKED_MOMENTS else t) for n, t in s.items()
-                 if n not in DROPPED_MOMENTS} for k, s in opt["state"].items()}
-    return dict(saved, optimizer_state_dict=dict(opt, state=state))
+    nets = {k: {n: (t.to(dtype) if _is_layer_weight(n, t) else t) for n, t in saved[k].items()}
+            for k in NETWORKS if k in saved}
+    return dict(saved, **nets, optimizer_state_dict=dict(opt, state={}))
 
 
-def _unpack_moments(saved: dict) -> dict:
-    """A packed checkpoint back as train writes it: every moment in float32, the first moments as zeros
-    where the pack left them out (older packs kept them in bfloat16)."""
+def _unpack(saved: dict) -> dict:
+    """A packed checkpoint back as train writes it: weights in float32; an older pack's moments in
+    float32, its first moments as zeros where it left them out (a new pack's Adam starts afresh)."""
     import torch
 
+    nets = {k: {n: (t.to(torch.float32) if t.dtype == getattr(torch, PACKED_WEIGHT_DTYPE) else t)
+                for n, t in saved[k].items()} for k in NETWORKS if k in saved}
     opt = _optimizer(saved)
     state = {}
     for k, s in opt["state"].items():
@@ -74,7 +89,7 @@ def _unpack_moments(saved: dict) -> dict:
             for n in DROPPED_MOMENTS:
                 s.setdefault(n, torch.zeros_like(kept[0]))
         state[k] = s
-    return dict(saved, optimizer_state_dict=dict(opt, state=state))
+    return dict(saved, **nets, optimizer_state_dict=dict(opt, state=state))
 
 
 def save(run_dir: str | Path, dest: str | Path) -> dict:
@@ -95,7 +110,7 @@ def save(run_dir: str | Path, dest: str | Path) -> dict:
     settings = json.loads((run / "run.json").read_text())
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / "checkpoint.pt.part"
-    torch.save(_pack_moments(saved), tmp)
+    torch.save(_pack(saved), tmp)
     tmp.replace(out / "checkpoint.pt")
     shutil.copyfile(run / "run.json", out / "run.json")
     shutil.copyfile(run / "episodes.csv", out / "episodes.csv")
@@ -140,7 +155,7 @@ def restore(src: str | Path, run_dir: str | Path, force: bool = False) -> Path:
     saved = torch.load(pack / "checkpoint.pt", map_location="cpu", weights_only=False)
     (run / phase).mkdir(parents=True, exist_ok=True)
     dst = run / phase / f"model_{it}.pt"
-    torch.save(_unpack_moments(saved), dst)
+    torch.save(_unpack(saved), dst)
     settings = json.loads((pack / "run.json").read_text())
     settings["run_dir"] = str(run)
     (run / "run.json").write_text(json.dumps(settings, indent=2) + "\n")

@@ -9,15 +9,11 @@ import numpy as np
 import pytest
 import torch
 
-from geodem_rl.campaign import DROPPED_MOMENTS, FILES, PACKED_MOMENTS, SESSIONS, plateau, restore, save, status
+from geodem_rl.campaign import FILES, PACKED_WEIGHT_DTYPE, SESSIONS, plateau, restore, save, status
 
 REPO = Path(__file__).resolve().parents[2]
 COMMITTED = sorted(p for p in (REPO / "campaign").glob("*") if (p / "state.json").is_file())
 TINY = ["--preset", "geotact-tabletop", "--objects", "cube", "--num-envs", "2", "--seed", "0"]
-
-
-def _moments(saved: dict, names=PACKED_MOMENTS) -> list[torch.Tensor]:
-    return [t for s in saved["optimizer_state_dict"]["state"].values() for n, t in s.items() if n in names]
 
 
 def test_a_packed_run_resumes_from_its_packed_files(tmp_path):
@@ -35,30 +31,33 @@ def test_a_packed_run_resumes_from_its_packed_files(tmp_path):
     assert state["trained_at"] == [first[0]["commit"]] and state["commit"] == first[0]["commit"]
     assert (state["iteration"], state["phase"], state["env_steps"]) == (1, "tabletop", full["infos"]["env_steps"])
     assert state["physics_version"] >= 1 and state["threshold_n"] > 0
-    assert (pack / "checkpoint.pt").stat().st_size < 0.8 * (run / "tabletop" / "model_1.pt").stat().st_size
+    assert (pack / "checkpoint.pt").stat().st_size < 0.25 * (run / "tabletop" / "model_1.pt").stat().st_size
     packed = torch.load(pack / "checkpoint.pt", weights_only=False)
-    assert _moments(packed) and all(t.dtype == torch.bfloat16 for t in _moments(packed))
-    assert not _moments(packed, DROPPED_MOMENTS)  # the first moments are left out
-    for k in ("actor_state_dict", "critic_state_dict"):  # the weights exactly as trained
-        assert all(torch.equal(packed[k][n], full[k][n]) for n in full[k])
+    assert not packed["optimizer_state_dict"]["state"]  # Adam's moments are left out,
+    assert packed["optimizer_state_dict"]["param_groups"] == full["optimizer_state_dict"]["param_groups"]  # not its lr
+    half = getattr(torch, PACKED_WEIGHT_DTYPE)
+    for k in ("actor_state_dict", "critic_state_dict"):  # layer weights in float16, everything else exact
+        weights = [n for n in full[k] if n.endswith("weight") and full[k][n].dim() == 2]
+        assert len(weights) >= 3 and all(packed[k][n].dtype == half for n in weights)
+        assert all(torch.equal(packed[k][n], full[k][n]) for n in full[k] if n not in weights)
 
     # a fresh machine: the run directory comes back from the packed files alone
     run2 = tmp_path / "elsewhere" / "run"
     ckpt = restore(pack, run2)
     assert ckpt == run2 / "tabletop" / "model_1.pt"
     back = torch.load(ckpt, weights_only=False)
-    assert len(_moments(back)) == len(_moments(full)) > 0
-    for a, b in zip(_moments(back), _moments(full)):
-        assert a.dtype == torch.float32 and torch.equal(a, b.to(torch.bfloat16).float())
-    zeros = _moments(back, DROPPED_MOMENTS)
-    assert len(zeros) == len(_moments(full, DROPPED_MOMENTS)) > 0
-    assert all(a.dtype == torch.float32 and not a.any() for a in zeros)
+    for k in ("actor_state_dict", "critic_state_dict"):  # float32 again, within float16's rounding
+        for n, w in full[k].items():
+            assert back[k][n].dtype == w.dtype
+            if w.is_floating_point():
+                assert torch.allclose(back[k][n], w, rtol=2.0 ** -11, atol=1e-7), n
+    assert not back["optimizer_state_dict"]["state"]  # Adam starts afresh on resume
     assert json.loads((run2 / "run.json").read_text())["run_dir"] == str(run2)
     assert json.loads((run2 / SESSIONS).read_text()) == first
     with pytest.raises(ValueError, match="already holds"):  # never over a run as new as the pack
         restore(pack, run2)
 
-    # and train --resume continues it: iteration 2, env steps and Adam's step count going on
+    # and train --resume continues it: iteration 2, env steps going on, Adam from its first update
     assert main(["--run-dir", str(run2), "--resume", "--iterations", "3"]) == 0
     nxt = torch.load(run2 / "tabletop" / "model_2.pt", weights_only=False)
     assert nxt["iter"] == 2 and nxt["infos"]["env_steps"] == full["infos"]["env_steps"] + 6 * 2
@@ -66,7 +65,8 @@ def test_a_packed_run_resumes_from_its_packed_files(tmp_path):
     assert sessions[:1] == first and len(sessions) == 2 and sessions[1]["first_iteration"] == 2
     step1 = max(float(s["step"]) for s in full["optimizer_state_dict"]["state"].values())
     step2 = max(float(s["step"]) for s in nxt["optimizer_state_dict"]["state"].values())
-    assert step2 == pytest.approx(1.5 * step1)  # one more iteration of the same updates per iteration
+    assert step2 == pytest.approx(0.5 * step1)  # a fresh Adam: one iteration's updates (the first run had two)
+    assert nxt["optimizer_state_dict"]["param_groups"][0]["lr"] > 0
     with (run2 / "episodes.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert rows and all(int(r["env_steps"]) <= nxt["infos"]["env_steps"] for r in rows)
