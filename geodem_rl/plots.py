@@ -62,29 +62,29 @@ def prepend_pretraining(run: dict[str, np.ndarray], pre: dict[str, np.ndarray],
     return {k: np.concatenate([pre[k][keep], run[k] + offset if k == "env_steps" else run[k]]) for k in pre}
 
 
-def _mean_curve(runs: list[dict[str, np.ndarray]], window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Env-step grid (to the shortest run's end) and the runs' mean and std of the running success."""
+def _mean_curve(runs: list[dict[str, np.ndarray]], curves: list[np.ndarray]) -> tuple[np.ndarray, ...]:
+    """Env-step grid (to the shortest run's end) and the mean and std of the runs' running success
+    ``curves`` (one value per episode)."""
     end = min(int(r["env_steps"][-1]) for r in runs)
     grid = np.linspace(0, end, 400)
-    curves = np.stack([np.interp(grid, r["env_steps"], running_success(r["success"], window)) for r in runs])
-    return grid, curves.mean(0), curves.std(0)
+    on_grid = np.stack([np.interp(grid, r["env_steps"], c) for r, c in zip(runs, curves)])
+    return grid, on_grid.mean(0), on_grid.std(0)
 
 
 def _draw_runs(ax, runs: list[dict[str, np.ndarray]], window: int, label: str, color: str) -> dict:
     """Mean ± std of ``runs`` up to the shortest run's end; where runs are longer, each goes on as a
     thin line of the same colour (seeds that have trained further than the others)."""
-    grid, mean, std = _mean_curve(runs, window)
+    curves = [running_success(r["success"], window) for r in runs]
+    grid, mean, std = _mean_curve(runs, curves)
     ax.plot(grid, mean, color=color, label=label)
     ax.fill_between(grid, mean - std, mean + std, color=color, alpha=0.25)
-    finals = []
-    for r in runs:
-        curve = running_success(r["success"], window)
-        finals.append(float(curve[-1]))
-        tail = r["env_steps"] >= grid[-1]
+    for r, curve in zip(runs, curves):
         if len(runs) > 1 and r["env_steps"][-1] > grid[-1]:
+            tail = r["env_steps"] >= grid[-1]
             ax.plot(r["env_steps"][tail], curve[tail], color=color, lw=0.8, alpha=0.6)
     return {"env_steps": float(grid[-1]), "final_mean": float(mean[-1]), "final_std": float(std[-1]),
-            "runs": len(runs), "run_env_steps": [float(r["env_steps"][-1]) for r in runs], "run_finals": finals}
+            "runs": len(runs), "run_env_steps": [float(r["env_steps"][-1]) for r in runs],
+            "run_finals": [float(c[-1]) for c in curves]}
 
 
 def plot_curve(run_dirs: list[str], out: str, window: int = 1000, label: str | None = None,
