@@ -78,7 +78,8 @@ def _unpack(saved: dict) -> dict:
     float32, its first moments as zeros where it left them out (a new pack's Adam starts afresh)."""
     import torch
 
-    nets = {k: {n: (t.to(torch.float32) if t.dtype == getattr(torch, PACKED_WEIGHT_DTYPE) else t)
+    packed = getattr(torch, PACKED_WEIGHT_DTYPE)
+    nets = {k: {n: (t.to(torch.float32) if t.dtype == packed else t)
                 for n, t in saved[k].items()} for k in NETWORKS if k in saved}
     opt = _optimizer(saved)
     state = {}
