@@ -8,17 +8,19 @@
 A packed run (the protocol: docs/campaign.md) is a folder of four files, replaced in place on every
 save: ``run.json``, ``episodes.csv`` (and ``provenance.json``: one record per start or resume of the
 run, with its commit) as :mod:`geodem_rl.train` wrote them, ``checkpoint.pt`` (the latest checkpoint:
-the actor's and critic's layer weights in float16, their biases, action noise and observation
-statistics exact, and Adam's state left out, ~1 MB instead of 5.8 MB; packs saved before 2026-12-25
-keep the weights in float32 and Adam's second moments in bfloat16) and
+the actor's layer weights in float16, the critic's in int8 with a float32 scale per row, their
+biases, action noise and observation statistics exact, and Adam's state left out, ~0.75 MB instead of
+5.8 MB; packs of 2026-12-25 before 09:00 UTC keep the critic's weights in float16 too, and packs
+saved before that day keep the weights in float32 and Adam's second moments in bfloat16) and
 ``state.json`` (iteration, env steps, phase, when, the physics version and force threshold;
 ``commit`` is the code the run last trained with, ``trained_at`` every commit it trained with,
 ``saved_at`` the checkout that packed it). ``restore`` writes them back as a run directory whose
-latest checkpoint is the packed one (weights back in float32, rounded to float16's precision: within 0.05 %;
-Adam starting afresh at the run's learning rate, as at a run's first iteration; from an older pack,
-the second moments back in float32 and the first as zeros), so that ``train --resume`` continues
-from it; a resumed run is not bit-identical to an unkilled one (the weights and Adam's state lost
-precision), it continues the same run. Saving never touches the run being saved: only a resume
+latest checkpoint is the packed one (weights back in float32: the actor's within float16's 0.05 %,
+the critic's within 1/254 of their row's largest magnitude; Adam starting afresh at the run's
+learning rate, as at a run's first iteration; from an older pack, the second moments back in float32
+and the first as zeros), so that ``train --resume`` continues from it; a resumed run is not
+bit-identical to an unkilled one (the weights and Adam's state lost precision), it continues the
+same run. Saving never touches the run being saved: only a resume
 from the pack sees the rounding.
 """
 
@@ -37,12 +39,14 @@ from .plots import read_episodes, running_success
 from .provenance import provenance
 from .train import latest_checkpoint
 
-__all__ = ["save", "restore", "status", "plateau", "PACKED_MOMENTS", "PACKED_WEIGHT_DTYPE"]
+__all__ = ["save", "restore", "status", "plateau", "PACKED_MOMENTS", "PACKED_WEIGHT_DTYPE", "SCALES"]
 
 PACKED_MOMENTS = ("exp_avg_sq",)  # the Adam state packs of before 2026-12-25 kept, in bfloat16
 DROPPED_MOMENTS = ("exp_avg",)  # left out of those packs, zeros on restore
 NETWORKS = ("actor_state_dict", "critic_state_dict")
-PACKED_WEIGHT_DTYPE = "float16"  # layer weights in a pack (the bulk of a checkpoint); all else exact
+PACKED_WEIGHT_DTYPE = "float16"  # the actor's layer weights in a pack (the bulk of a checkpoint); all else exact
+CRITIC = "critic_state_dict"  # its layer weights packed in int8, symmetric, with a float32 scale per row
+SCALES = "packed_scales"  # {weight name: (rows, 1) float32 scale} of the critic's int8 weights in a pack
 FILES = ("run.json", "episodes.csv", "checkpoint.pt", "state.json")
 SESSIONS = "provenance.json"  # written by train since 2026-12-21; packed and restored when present
 
@@ -61,26 +65,46 @@ def _is_layer_weight(name: str, t) -> bool:
     return name.endswith("weight") and t.dtype == torch.float32 and t.dim() == 2
 
 
+def _int8(w):
+    """A float32 matrix as int8 rows and their (rows, 1) float32 scales: ``w ~= q * scale``, each
+    element within half a scale (1/254 of its row's largest magnitude)."""
+    import torch
+
+    scale = w.abs().amax(dim=1, keepdim=True) / 127.0
+    scale = torch.where(scale > 0, scale, torch.ones_like(scale))
+    return torch.round(w / scale).clamp(-127, 127).to(torch.int8), scale
+
+
 def _pack(saved: dict) -> dict:
-    """``saved`` as packed (a shallow copy): layer weights in float16, Adam's state left out (its
-    hyper-parameters and learning rate kept)."""
+    """``saved`` as packed (a shallow copy): the actor's layer weights in float16, the critic's in
+    int8 with their scales under ``SCALES``, Adam's state left out (its hyper-parameters and learning
+    rate kept)."""
     import torch
 
     dtype = getattr(torch, PACKED_WEIGHT_DTYPE)
     opt = _optimizer(saved)
     nets = {k: {n: (t.to(dtype) if _is_layer_weight(n, t) else t) for n, t in saved[k].items()}
-            for k in NETWORKS if k in saved}
-    return dict(saved, **nets, optimizer_state_dict=dict(opt, state={}))
+            for k in NETWORKS if k in saved and k != CRITIC}
+    scales = {}
+    if CRITIC in saved:
+        nets[CRITIC] = dict(saved[CRITIC])
+        for n, t in saved[CRITIC].items():
+            if _is_layer_weight(n, t):
+                nets[CRITIC][n], scales[n] = _int8(t)
+    return dict(saved, **nets, **{SCALES: scales}, optimizer_state_dict=dict(opt, state={}))
 
 
 def _unpack(saved: dict) -> dict:
-    """A packed checkpoint back as train writes it: weights in float32; an older pack's moments in
-    float32, its first moments as zeros where it left them out (a new pack's Adam starts afresh)."""
+    """A packed checkpoint back as train writes it: weights in float32 (the critic's int8 rows times
+    their scales); an older pack's moments in float32, its first moments as zeros where it left them
+    out (a new pack's Adam starts afresh)."""
     import torch
 
-    packed = getattr(torch, PACKED_WEIGHT_DTYPE)
+    packed, scales = getattr(torch, PACKED_WEIGHT_DTYPE), saved.get(SCALES, {})
     nets = {k: {n: (t.to(torch.float32) if t.dtype == packed else t)
                 for n, t in saved[k].items()} for k in NETWORKS if k in saved}
+    for n, scale in scales.items():  # the critic's int8 weights (older packs have none)
+        nets[CRITIC][n] = nets[CRITIC][n].to(torch.float32) * scale
     opt = _optimizer(saved)
     state = {}
     for k, s in opt["state"].items():
@@ -90,7 +114,9 @@ def _unpack(saved: dict) -> dict:
             for n in DROPPED_MOMENTS:
                 s.setdefault(n, torch.zeros_like(kept[0]))
         state[k] = s
-    return dict(saved, **nets, optimizer_state_dict=dict(opt, state=state))
+    out = dict(saved, **nets, optimizer_state_dict=dict(opt, state=state))
+    out.pop(SCALES, None)
+    return out
 
 
 def save(run_dir: str | Path, dest: str | Path) -> dict:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from geodem_rl.campaign import FILES, PACKED_WEIGHT_DTYPE, SESSIONS, plateau, restore, save, status
+from geodem_rl.campaign import FILES, PACKED_WEIGHT_DTYPE, SCALES, SESSIONS, plateau, restore, save, status
 
 REPO = Path(__file__).resolve().parents[2]
 COMMITTED = sorted(p for p in (REPO / "campaign").glob("*") if (p / "state.json").is_file())
@@ -36,21 +36,28 @@ def test_a_packed_run_resumes_from_its_packed_files(tmp_path):
     assert not packed["optimizer_state_dict"]["state"]  # Adam's moments are left out,
     assert packed["optimizer_state_dict"]["param_groups"] == full["optimizer_state_dict"]["param_groups"]  # not its lr
     half = getattr(torch, PACKED_WEIGHT_DTYPE)
-    for k in ("actor_state_dict", "critic_state_dict"):  # layer weights in float16, everything else exact
+    # the actor's layer weights in float16, the critic's in int8 with a scale per row, all else exact
+    for k, dtype in (("actor_state_dict", half), ("critic_state_dict", torch.int8)):
         weights = [n for n in full[k] if n.endswith("weight") and full[k][n].dim() == 2]
-        assert len(weights) >= 3 and all(packed[k][n].dtype == half for n in weights)
+        assert len(weights) >= 3 and all(packed[k][n].dtype == dtype for n in weights)
         assert all(torch.equal(packed[k][n], full[k][n]) for n in full[k] if n not in weights)
+    assert sorted(packed[SCALES]) == sorted(weights)  # (weights: the critic's, the loop's last)
 
     # a fresh machine: the run directory comes back from the packed files alone
     run2 = tmp_path / "elsewhere" / "run"
     ckpt = restore(pack, run2)
     assert ckpt == run2 / "tabletop" / "model_1.pt"
     back = torch.load(ckpt, weights_only=False)
+    assert SCALES not in back
     for k in ("actor_state_dict", "critic_state_dict"):  # float32 again, within float16's rounding
         for n, w in full[k].items():
             assert back[k][n].dtype == w.dtype
-            if w.is_floating_point():
+            if w.is_floating_point() and not (k == "critic_state_dict" and n in weights):
                 assert torch.allclose(back[k][n], w, rtol=2.0 ** -11, atol=1e-7), n
+    for n in weights:  # the critic's: within half a step of int8, 1/254 of the row's largest magnitude
+        w, row_max = full["critic_state_dict"][n], full["critic_state_dict"][n].abs().amax(dim=1, keepdim=True)
+        err = (back["critic_state_dict"][n] - w).abs()
+        assert bool((err <= row_max / 254 * (1 + 1e-5) + 1e-12).all()) and float(err.max()) > 0, n
     assert not back["optimizer_state_dict"]["state"]  # Adam starts afresh on resume
     assert json.loads((run2 / "run.json").read_text())["run_dir"] == str(run2)
     assert json.loads((run2 / SESSIONS).read_text()) == first
