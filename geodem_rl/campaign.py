@@ -20,8 +20,7 @@ the critic's within 1/254 of their row's largest magnitude; Adam starting afresh
 learning rate, as at a run's first iteration; from an older pack, the second moments back in float32
 and the first as zeros), so that ``train --resume`` continues from it; a resumed run is not
 bit-identical to an unkilled one (the weights and Adam's state lost precision), it continues the
-same run. Saving never touches the run being saved: only a resume
-from the pack sees the rounding.
+same run. Saving never touches the run being saved: only a resume from the pack sees the rounding.
 """
 
 from __future__ import annotations
@@ -83,14 +82,13 @@ def _pack(saved: dict) -> dict:
 
     dtype = getattr(torch, PACKED_WEIGHT_DTYPE)
     opt = _optimizer(saved)
-    nets = {k: {n: (t.to(dtype) if _is_layer_weight(n, t) else t) for n, t in saved[k].items()}
-            for k in NETWORKS if k in saved and k != CRITIC}
-    scales = {}
-    if CRITIC in saved:
-        nets[CRITIC] = dict(saved[CRITIC])
-        for n, t in saved[CRITIC].items():
-            if _is_layer_weight(n, t):
-                nets[CRITIC][n], scales[n] = _int8(t)
+    nets, scales = {k: dict(saved[k]) for k in NETWORKS if k in saved}, {}
+    for k, net in nets.items():
+        for n, t in saved[k].items():
+            if _is_layer_weight(n, t) and k == CRITIC:
+                net[n], scales[n] = _int8(t)
+            elif _is_layer_weight(n, t):
+                net[n] = t.to(dtype)
     return dict(saved, **nets, **{SCALES: scales}, optimizer_state_dict=dict(opt, state={}))
 
 
